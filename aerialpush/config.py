@@ -1,0 +1,132 @@
+"""Frozen configuration dataclasses (SI units in field comments) and the training friction spread."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+TASKS = ("alternating", "random")
+FRICTION_MIN = 0.0
+FRICTION_MAX = 2.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics integration and the Taichi backend."""
+
+    substep: float = 0.005  # s, physics step; the controller runs every substep
+    solver_iterations: int = 8  # Gauss-Seidel sweeps of the contact solver per substep
+    baumgarte: float = 0.2  # fraction of the penetration removed per substep
+    penetration_slop: float = 0.0005  # m, penetration left uncorrected at rest
+    contact_margin: float = 0.002  # m, gaps below this become speculative contacts
+    max_contacts: int = 48  # per env
+    arch: str = "cpu"  # "cpu" | "cuda" (Taichi backend; torch tensors follow it)
+    cpu_threads: int = 0  # 0: all cores
+    precision: str = "f32"  # "f32" | "f64"
+
+    def __post_init__(self):
+        if not 0.0 < self.substep <= 0.005:
+            raise ValueError(f"substep must be in (0, 0.005] s, got {self.substep!r}")
+        if self.solver_iterations < 1:
+            raise ValueError(f"solver_iterations must be >= 1, got {self.solver_iterations!r}")
+        if self.arch not in ("cpu", "cuda"):
+            raise ValueError(f"arch must be 'cpu' or 'cuda', got {self.arch!r}")
+        if self.precision not in ("f32", "f64"):
+            raise ValueError(f"precision must be 'f32' or 'f64', got {self.precision!r}")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Paper eq. 5-9 and 14: magnitudes gamma and thresholds tau of each reward term."""
+
+    approach_xy_gain: float = 2.0  # f-(d_mo^xy, 2, 0.125)
+    approach_xy_threshold: float = 0.125  # m, half the exposed arm
+    tilt_gain: float = 1.0  # f+(d_q, 1) multiplies the xy approach term
+    approach_z_gain: float = 2.0  # f-(d_mo^z, 2, 0.05)
+    approach_z_threshold: float = 0.05  # m, half the object's height
+    progress_gain: float = 1000.0  # fD(delta d_og^xy, 1000), per m of progress
+    completion_gain: float = 1500.0  # f|(d_og^xy, 1500, 0.025)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The push task: batch size, goals, friction, observation, episode and termination rules."""
+
+    num_envs: int = 32
+    task: str = "alternating"  # "alternating" | "random"
+    friction: float | tuple[float, ...] | None = None  # object-table mu: None = training spread
+    depth: bool = True  # render the vehicle camera's depth image into obs["depth"]
+    depth_size: int = 64  # px, square depth image
+    seed: int = 0
+    eval_mode: bool = False  # table contact does not end an episode
+    control_dt: float = 0.1  # s, one env step
+    episode_seconds: float = 100.0  # s, time limit (1000 steps)
+    completion_radius: float = 0.025  # m, object centre to goal (xy)
+    alternating_goal_x: float = 0.25  # m, goals at (+-x, 0)
+    random_goal_edge_margin: float = 0.075  # m, from the table's edges
+    random_goal_min_separation: float = 0.15  # m, from the previous goal and the object
+    contact_timeout: float = 2.0  # s of continuous vehicle contact with anything but the object
+    object_off_table_timeout: float = 2.0  # s without object-table contact
+    max_distance: float = 5.0  # m, vehicle to table centre
+    train_friction_low: tuple[float, float] = (0.05, 0.3)
+    train_friction_high: tuple[float, float] = (0.55, 0.8)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self):
+        if isinstance(self.num_envs, bool) or not isinstance(self.num_envs, int) or self.num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {self.num_envs!r}")
+        if self.task not in TASKS:
+            raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
+        if self.depth_size < 4:
+            raise ValueError(f"depth_size must be >= 4 px, got {self.depth_size!r}")
+        steps = self.control_dt / self.sim.substep
+        if abs(steps - round(steps)) > 1e-6:
+            raise ValueError(
+                f"control_dt {self.control_dt} s is not a whole number of substeps of {self.sim.substep} s"
+            )
+        if self.friction is not None and not isinstance(self.friction, (int, float)):
+            object.__setattr__(self, "friction", tuple(float(v) for v in self.friction))
+        friction_values(self)  # validates
+
+    @property
+    def substeps_per_step(self) -> int:
+        return round(self.control_dt / self.sim.substep)
+
+    @property
+    def episode_steps(self) -> int:
+        return round(self.episode_seconds / self.control_dt)
+
+    def replace(self, **changes) -> EnvConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def training_friction(num_envs: int, low: Sequence[float], high: Sequence[float]) -> list[float]:
+    """SPEC section 7: N envs split evenly over two ranges (the first gets the odd one out)."""
+    n_low = (num_envs + 1) // 2
+    n_high = num_envs - n_low
+
+    def spread(lo: float, hi: float, n: int) -> list[float]:
+        if n == 1:
+            return [lo]
+        return [lo + (hi - lo) * k / (n - 1) for k in range(n)]
+
+    return spread(*low, n_low) + spread(*high, n_high)
+
+
+def friction_values(config: EnvConfig) -> list[float]:
+    """Per-env object-table mu for a config, validated to lie in [0, 2]."""
+    f = config.friction
+    if f is None:
+        values = training_friction(config.num_envs, config.train_friction_low, config.train_friction_high)
+    elif isinstance(f, (int, float)):
+        values = [float(f)] * config.num_envs
+    else:
+        values = list(f)
+        if len(values) != config.num_envs:
+            raise ValueError(f"friction has {len(values)} values for {config.num_envs} envs")
+    for v in values:
+        if not (FRICTION_MIN <= v <= FRICTION_MAX):  # also rejects NaN
+            raise ValueError(f"friction {v!r} is outside [{FRICTION_MIN}, {FRICTION_MAX}]")
+    return values

@@ -1,0 +1,261 @@
+"""`Simulator`: the documented low-level Python API over N batched worlds (torch in, torch out).
+
+Example::
+
+    import aerialpush as ap
+    sim = ap.Simulator(num_envs=4)
+    sim.reset()
+    sim.set_friction(0.3)
+    sim.command_velocity(torch.tensor([[0.5, 0.0, 0.0]] * 4), yaw_rate=torch.zeros(4))
+    sim.advance(seconds=1.0)
+    state = sim.state()          # BodyState of [N, ...] tensors
+    depth = sim.render_depth()   # [N, 1, 64, 64] in [0, 1]
+
+Frames: W is the world (z up); velocities and angular velocities in `BodyState` are in W;
+quaternions are (w, x, y, z) and rotate body to world.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from aerialpush.assets_io import SceneAssets, load_assets, world_params
+from aerialpush.config import SimConfig
+from aerialpush.kernels import world as kworld
+from aerialpush.runtime import init_taichi, torch_dtype
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """A snapshot of all envs (tensors are copies, batch first; SI units, frame W)."""
+
+    vehicle_pos: torch.Tensor  # [N, 3] m
+    vehicle_quat: torch.Tensor  # [N, 4] (w, x, y, z)
+    vehicle_vel: torch.Tensor  # [N, 3] m/s
+    vehicle_omega: torch.Tensor  # [N, 3] rad/s
+    object_pos: torch.Tensor  # [N, 3] m
+    object_quat: torch.Tensor  # [N, 4]
+    object_vel: torch.Tensor  # [N, 3] m/s
+    object_omega: torch.Tensor  # [N, 3] rad/s
+    rotor_thrust: torch.Tensor  # [N, 4] N
+    touch: torch.Tensor  # [N, 5] bool: vehicle-object, vehicle-table, vehicle-room, object-table,
+    # object-room contact at any substep of the last advance call
+
+
+TOUCH_NAMES = ("vehicle_object", "vehicle_table", "vehicle_room", "object_table", "object_room")
+_BODY_FIELDS = {"pos": slice(0, 3), "quat": slice(3, 7), "vel": slice(7, 10), "omega": slice(10, 13)}
+
+
+class Simulator:
+    """N independent copies of the scene: a caged quadrotor with an arm, a cube and a table.
+
+    Args:
+        num_envs: number of worlds N (>= 1).
+        sim: physics and backend settings (substep, solver, arch, precision).
+        assets: scene and vehicle parameters; default: the packaged `assets/`.
+    """
+
+    def __init__(self, num_envs: int, sim: SimConfig | None = None, assets: SceneAssets | None = None):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.sim_config = sim or SimConfig()
+        self.assets = assets or load_assets()
+        self.device = init_taichi(self.sim_config.arch, self.sim_config.cpu_threads, self.sim_config.precision)
+        self.dtype = torch_dtype(self.sim_config.precision)
+        self.num_envs = num_envs
+        self.params = world_params(self.assets, self.sim_config)
+        self.world = kworld.World(num_envs, self.params)
+        n, opts = num_envs, dict(device=self.device, dtype=self.dtype)
+        self._state = torch.zeros(n, 2, kworld.STATE_WIDTH, **opts)
+        self._thrust = torch.zeros(n, 4, **opts)
+        self._touch = torch.zeros(n, kworld.NUM_TOUCH_FLAGS, device=self.device, dtype=torch.int32)
+        self._mu = torch.full((n,), 0.5, **opts)
+        self._object_force = torch.zeros(n, 3, **opts)
+        self._command = torch.zeros(n, 4, **opts)
+        self._mode = kworld.MODE_VELOCITY
+        self._fresh = False
+        self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
+        self._upload_env_params()
+        self.reset()
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def substep(self) -> float:
+        """Physics step in s."""
+        return self.params.substep
+
+    @property
+    def gravity(self) -> float:
+        return self.params.gravity
+
+    # ------------------------------------------------------------------ state
+    def reset(self, mask: torch.Tensor | None = None) -> None:
+        """Put the vehicle and the object at their start poses, at rest, rotors at hover thrust."""
+        state = self.raw_state().clone()
+        start = self.start_state()
+        state[:] = start
+        thrust = torch.full_like(self._thrust, self.hover_thrust)
+        self._write(state, thrust, mask)
+
+    def start_state(self) -> torch.Tensor:
+        """The [2, 13] start state (vehicle, object) from the assets."""
+        s = torch.zeros(2, kworld.STATE_WIDTH, device=self.device, dtype=self.dtype)
+        s[0, 0:3] = torch.tensor(self.assets.vehicle_start)
+        s[1, 0:3] = torch.tensor(self.assets.object_start)
+        s[:, 3] = 1.0
+        return s
+
+    def raw_state(self) -> torch.Tensor:
+        """The [N, 2, 13] state buffer (bodies vehicle, object; pos, quat, vel, omega). Read-only view."""
+        self._refresh()
+        return self._state
+
+    def state(self) -> BodyState:
+        """A copy of every env's body states, rotor thrusts and contact flags."""
+        self._refresh()
+        s = self._state
+        parts = {}
+        for body, index in (("vehicle", 0), ("object", 1)):
+            for name, sl in _BODY_FIELDS.items():
+                parts[f"{body}_{name}"] = s[:, index, sl].clone()
+        return BodyState(**parts, rotor_thrust=self._thrust.clone(), touch=self._touch.bool())
+
+    def set_state(self, mask: torch.Tensor | None = None, **values: torch.Tensor) -> None:
+        """Overwrite parts of the state, e.g. `set_state(object_pos=p, object_vel=v)`.
+
+        Keys are BodyState field names (not `touch`); values broadcast to [N, k]. Quaternions are
+        normalised. `mask` [N] bool limits the change to some envs.
+        """
+        state = self.raw_state().clone()
+        thrust = self._thrust.clone()
+        for key, value in values.items():
+            value = self._as_tensor(key, value)
+            if key == "rotor_thrust":
+                thrust[:] = value.expand_as(thrust)
+                continue
+            body, _, name = key.partition("_")
+            if body not in ("vehicle", "object") or name not in _BODY_FIELDS:
+                raise ValueError(f"unknown state field {key!r}")
+            target = state[:, 0 if body == "vehicle" else 1, _BODY_FIELDS[name]]
+            target[:] = value.expand_as(target)
+            if name == "quat" and not torch.all(target.norm(dim=-1) > 0):
+                raise ValueError(f"{key} has a zero quaternion")
+        self._write(state, thrust, mask)
+
+    def _write(self, state: torch.Tensor, thrust: torch.Tensor, mask: torch.Tensor | None) -> None:
+        if mask is None:
+            mask_i = torch.ones(self.num_envs, dtype=torch.int32, device=self.device)
+        else:
+            mask = torch.as_tensor(mask, device=self.device)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"mask must have shape [{self.num_envs}], got {tuple(mask.shape)}")
+            mask_i = mask.to(torch.int32)
+        self.world.set_state(state.contiguous(), thrust.contiguous(), mask_i.contiguous())
+        self._fresh = False
+
+    def _refresh(self) -> None:
+        if not self._fresh:
+            self.world.get_state(self._state, self._thrust, self._touch)
+            self._fresh = True
+
+    def _as_tensor(self, name: str, value, width: int | None = None) -> torch.Tensor:
+        t = torch.as_tensor(value, dtype=self.dtype, device=self.device)
+        if not torch.isfinite(t).all():
+            raise ValueError(f"{name} contains non-finite values")
+        return t
+
+    # ------------------------------------------------------------------ environment parameters
+    def set_friction(self, mu) -> None:
+        """Object-table Coulomb friction: a float for all envs or a [N] tensor, each in [0, 2]."""
+        mu = self._as_tensor("friction", mu)
+        mu = mu.expand(self.num_envs) if mu.dim() == 0 else mu
+        if mu.shape != (self.num_envs,):
+            raise ValueError(f"friction must be a float or shape [{self.num_envs}], got {tuple(mu.shape)}")
+        if not torch.all((mu >= 0.0) & (mu <= 2.0)):
+            raise ValueError(f"friction must lie in [0, 2], got {mu.tolist()}")
+        self._mu = mu.clone()
+        self._upload_env_params()
+
+    @property
+    def friction(self) -> torch.Tensor:
+        """[N] object-table mu."""
+        return self._mu.clone()
+
+    def set_object_force(self, force) -> None:
+        """Constant external force on the object's centre, [N, 3] or [3] in N (W), until changed."""
+        force = self._as_tensor("object force", force)
+        force = force.expand(self.num_envs, 3) if force.shape == (3,) else force
+        if force.shape != (self.num_envs, 3):
+            raise ValueError(f"object force must have shape [{self.num_envs}, 3] or [3]")
+        self._object_force = force.clone()
+        self._upload_env_params()
+
+    def _upload_env_params(self) -> None:
+        self.world.set_env_params(self._mu.contiguous(), self._object_force.contiguous())
+
+    # ------------------------------------------------------------------ commands
+    def command_action(self, action) -> None:
+        """Paper action a [N, 4] in [-1, 1] (clipped): speed, heading, climb, yaw rate (SPEC 4)."""
+        self._set_command("action", action, kworld.MODE_ACTION)
+
+    def command_velocity(self, velocity, yaw_rate=None) -> None:
+        """Velocity controller set point: velocity [N, 3] m/s in the yaw frame, yaw_rate [N] rad/s."""
+        velocity = self._as_tensor("velocity", velocity)
+        yaw_rate = torch.zeros(self.num_envs) if yaw_rate is None else yaw_rate
+        yaw_rate = self._as_tensor("yaw_rate", yaw_rate)
+        velocity = velocity.expand(self.num_envs, 3) if velocity.shape == (3,) else velocity
+        yaw_rate = yaw_rate.expand(self.num_envs) if yaw_rate.dim() == 0 else yaw_rate
+        if velocity.shape != (self.num_envs, 3) or yaw_rate.shape != (self.num_envs,):
+            raise ValueError(f"velocity must be [{self.num_envs}, 3] and yaw_rate [{self.num_envs}]")
+        self._set_command("velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kworld.MODE_VELOCITY)
+
+    def command_thrust(self, thrust) -> None:
+        """Rotor thrust set points [N, 4] in N (clamped to the motor limits; the motor lag applies)."""
+        self._set_command("thrust", thrust, kworld.MODE_THRUST)
+
+    def _set_command(self, name: str, value, mode: int) -> None:
+        value = self._as_tensor(name, value)
+        value = value.expand(self.num_envs, 4) if value.shape == (4,) else value
+        if value.shape != (self.num_envs, 4):
+            raise ValueError(f"{name} must have shape [{self.num_envs}, 4], got {tuple(value.shape)}")
+        self._command = value.contiguous().clone()
+        self._mode = mode
+
+    # ------------------------------------------------------------------ time
+    def step(self, n_substeps: int = 1) -> None:
+        """Advance every env by n_substeps physics steps under the current command."""
+        if n_substeps < 1:
+            raise ValueError(f"n_substeps must be >= 1, got {n_substeps}")
+        self.world.advance(self._command, self._mode, int(n_substeps))
+        self._fresh = False
+
+    def advance(self, seconds: float) -> None:
+        """Advance by `seconds` (rounded to whole substeps)."""
+        n = round(seconds / self.substep)
+        if n < 1 or not math.isfinite(seconds):
+            raise ValueError(f"seconds must be at least one substep ({self.substep} s), got {seconds}")
+        self.step(n)
+
+    # ------------------------------------------------------------------ camera
+    def render_depth(self, size: int | tuple[int, int] = 64, camera_pose=None, out=None) -> torch.Tensor:
+        """Depth images [N, 1, H, W] in [0, 1]: z-depth / far (0 nearer than near, 1 beyond far).
+
+        camera_pose None: the vehicle camera. Otherwise [N, 7] or [7] (position m, quaternion w x y z)
+        of a camera looking along its +x axis with +z up (the vehicle's cage is then drawn too).
+        """
+        h, w = (size, size) if isinstance(size, int) else size
+        if out is None:
+            out = torch.empty(self.num_envs, 1, h, w, device=self.device, dtype=self.dtype)
+        if camera_pose is None:
+            poses = self._command  # unused by the kernel, any [N, >=7]-free tensor will do
+            self.world.render_depth(out.view(self.num_envs, h, w), poses, 1)
+        else:
+            poses = self._as_tensor("camera_pose", camera_pose)
+            poses = poses.expand(self.num_envs, 7) if poses.shape == (7,) else poses
+            if poses.shape != (self.num_envs, 7):
+                raise ValueError(f"camera_pose must have shape [{self.num_envs}, 7] or [7]")
+            self.world.render_depth(out.view(self.num_envs, h, w), poses.contiguous(), 0)
+        return out

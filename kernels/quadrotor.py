@@ -1,0 +1,95 @@
+"""Quadrotor laws: the paper's action mapping, Lee velocity controller, allocation, motor lag."""
+
+import taichi as ti
+
+from .geometry import mat3, vec3, vec4, vee, yaw_of
+
+
+@ti.func
+def action_to_velocity_command(action: vec4, speed_xy, speed_z, heading_max, yaw_rate_max) -> vec4:
+    """Paper eq. 1-4: a in [-1, 1]^4 (clipped) -> yaw-frame (v_x, v_y, v_z, w_z) (m/s, rad/s)."""
+    a = ti.min(ti.max(action, -1.0), 1.0)
+    speed = speed_xy * 0.5 * (a[0] + 1.0)
+    heading = heading_max * a[1]
+    return vec4(
+        speed * ti.cos(heading), speed * ti.sin(heading), speed_z * a[2], yaw_rate_max * a[3]
+    )
+
+
+@ti.func
+def yaw_frame_to_world(rot: mat3, v_yaw: vec3) -> vec3:
+    """Rotate a yaw-frame vector by the vehicle's current heading."""
+    psi = yaw_of(rot)
+    c = ti.cos(psi)
+    s = ti.sin(psi)
+    return vec3(c * v_yaw[0] - s * v_yaw[1], s * v_yaw[0] + c * v_yaw[1], v_yaw[2])
+
+
+@ti.func
+def lee_velocity_control(
+    rot: mat3,
+    vel: vec3,
+    omega_body: vec3,
+    vel_des: vec3,
+    yaw_rate_des,
+    mass,
+    gravity,
+    inertia: vec3,
+    k_vel: vec3,
+    k_rot: vec3,
+    k_omega: vec3,
+    tan_max_tilt,
+):
+    """Geometric velocity controller on SE(3) (Lee et al.; Aerial Gym's velocity controller).
+
+    vel, vel_des in W (m/s); omega_body in B (rad/s); yaw_rate_des (rad/s). The desired acceleration
+    k_vel (v_d - v) plus gravity gives the force F = m (a_d + g e3), whose tilt is limited; the
+    collective thrust is F . b3 and the desired attitude has b3_d = F / |F| and the current
+    heading.
+    Returns (collective thrust N, body torque N m).
+    """
+    force = mass * (k_vel * (vel_des - vel) + vec3(0.0, 0.0, gravity))
+    force[2] = ti.max(force[2], 0.2 * mass * gravity)
+    horizontal = ti.sqrt(force[0] * force[0] + force[1] * force[1])
+    limit = force[2] * tan_max_tilt
+    if horizontal > limit:
+        force[0] *= limit / horizontal
+        force[1] *= limit / horizontal
+    b3 = vec3(rot[0, 2], rot[1, 2], rot[2, 2])
+    thrust = ti.max(force.dot(b3), 0.0)
+    b3_des = force / force.norm()
+    psi = yaw_of(rot)
+    heading = vec3(ti.cos(psi), ti.sin(psi), 0.0)
+    b2_des = b3_des.cross(heading)
+    b2_des = b2_des / b2_des.norm()
+    b1_des = b2_des.cross(b3_des)
+    rot_des = mat3(
+        [b1_des[0], b2_des[0], b3_des[0]],
+        [b1_des[1], b2_des[1], b3_des[1]],
+        [b1_des[2], b2_des[2], b3_des[2]],
+    )
+    err_rot = 0.5 * vee(rot_des.transpose() @ rot - rot.transpose() @ rot_des)
+    omega_des = rot.transpose() @ rot_des @ vec3(0.0, 0.0, yaw_rate_des)
+    err_omega = omega_body - omega_des
+    torque = -k_rot * err_rot - k_omega * err_omega + omega_body.cross(inertia * omega_body)
+    return thrust, torque
+
+
+@ti.func
+def allocate(thrust, torque: vec3, alloc_inv: ti.template(), thrust_min, thrust_max) -> vec4:
+    """Rotor thrusts (N) for a desired (collective thrust, body torque), clamped to the limits."""
+    wrench = vec4(thrust, torque[0], torque[1], torque[2])
+    return ti.min(ti.max(alloc_inv @ wrench, thrust_min), thrust_max)
+
+
+@ti.func
+def motor_lag(thrust: vec4, thrust_des: vec4, alpha) -> vec4:
+    """Exact first-order lag over one substep: alpha = 1 - exp(-dt / tau)."""
+    return thrust + alpha * (thrust_des - thrust)
+
+
+@ti.func
+def rotor_wrench(thrust: vec4, alloc: ti.template()):
+    """Collective thrust (N, along z_B) and body torque (N m) of the rotor thrusts."""
+    wrench = alloc @ thrust
+    return wrench[0], vec3(wrench[1], wrench[2], wrench[3])

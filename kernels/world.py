@@ -1,0 +1,480 @@
+"""`World`: N independent copies of the scene in Taichi fields, and the kernels that advance them.
+
+Bodies per env: 0 = vehicle, 1 = object; the table, floor, walls and ceiling are static. One call of
+`advance` runs n substeps for every env (one thread per env, no atomics shared between envs, so a
+run is deterministic for the same inputs). Per substep: controller and motor lag, forces and
+gyroscopic terms, contact generation, sequential-impulse contact solve, then positions.
+"""
+
+import math
+
+import taichi as ti
+
+from . import collide, contact_solver, quadrotor, raycast
+from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
+from .params import WorldParams
+
+VEHICLE = 0
+OBJECT = 1
+STATIC = -1
+STATE_WIDTH = 13  # position 3, quaternion (w, x, y, z) 4, velocity 3, angular velocity 3 (all in W)
+
+# contact flags, OR-ed over the substeps of one `advance` call
+TOUCH_VEHICLE_OBJECT = 0
+TOUCH_VEHICLE_TABLE = 1
+TOUCH_VEHICLE_ROOM = 2  # floor, walls, ceiling
+TOUCH_OBJECT_TABLE = 3
+TOUCH_OBJECT_ROOM = 4
+NUM_TOUCH_FLAGS = 5
+
+BOX_TABLE = 0
+BOX_OBJECT = 1
+BOX_CAGE = 2
+ROOM = 3
+NUM_PLANES = 6
+
+MODE_ACTION = 0  # command = paper action in [-1, 1]^4
+MODE_VELOCITY = 1  # command = (v_x, v_y, v_z) in the yaw frame (m/s), yaw rate (rad/s)
+MODE_THRUST = 2  # command = rotor thrusts (N)
+
+
+@ti.data_oriented
+class World:
+    """Fields and kernels for `num_envs` worlds compiled with `params` (see WorldParams)."""
+
+    def __init__(self, num_envs: int, params: WorldParams):
+        self.num_envs = num_envs
+        self.p = params
+        n = num_envs
+        self.pos = ti.Vector.field(3, float, shape=(n, 2))
+        self.quat = ti.Vector.field(4, float, shape=(n, 2))
+        self.vel = ti.Vector.field(3, float, shape=(n, 2))
+        self.omega = ti.Vector.field(3, float, shape=(n, 2))
+        self.inv_inertia_w = ti.Matrix.field(3, 3, float, shape=(n, 2))
+        self.rotor_thrust = ti.Vector.field(4, float, shape=n)
+        self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
+        self.mu_table = ti.field(float, shape=n)
+        self.touch = ti.field(ti.i32, shape=(n, NUM_TOUCH_FLAGS))
+        self.num_contacts = ti.field(ti.i32, shape=n)
+        self.contact = ti.Struct.field(
+            {
+                "p": vec3,
+                "n": vec3,
+                "depth": float,
+                "a": ti.i32,
+                "b": ti.i32,
+                "mu": float,
+                "flag": ti.i32,
+                "r_a": vec3,
+                "r_b": vec3,
+                "t1": vec3,
+                "t2": vec3,
+                "mass_n": float,
+                "mass_t": contact_solver.mat2,
+                "bias": float,
+                "lam_n": float,
+                "lam_t": contact_solver.vec2,
+            },
+            shape=(n, params.max_contacts),
+        )
+        self.table_centre = (0.0, 0.0, params.table_half[2])
+        self.num_capsules = 1 + len(params.feet)
+        self.capsule_a = ti.Vector.field(3, float, shape=self.num_capsules)  # m, in B
+        self.capsule_b = ti.Vector.field(3, float, shape=self.num_capsules)
+        self.capsule_r = ti.field(float, shape=self.num_capsules)
+        self.planes = ti.Vector.field(4, float, shape=NUM_PLANES)  # (normal, offset)
+        ends = [(params.arm_start, params.arm_end, params.arm_radius)]
+        ends += [(f, f, params.foot_radius) for f in params.feet]
+        for k, (a, b, r) in enumerate(ends):
+            self.capsule_a[k], self.capsule_b[k], self.capsule_r[k] = a, b, r
+        s, top = params.room_half_size, params.ceiling
+        room = [(0, 0, 1, 0), (1, 0, 0, -s), (-1, 0, 0, -s), (0, 1, 0, -s), (0, -1, 0, -s)]
+        for k, plane in enumerate([*room, (0, 0, -1, -top)]):
+            self.planes[k] = plane
+        self.motor_alpha = 1.0 - math.exp(-params.substep / params.motor_time_constant)
+        self.tan_max_tilt = math.tan(params.max_tilt)
+
+    # ------------------------------------------------------------------ state in and out
+    @ti.kernel
+    def get_state(
+        self, out: ti.types.ndarray(), thrust_out: ti.types.ndarray(), touch_out: ti.types.ndarray()
+    ):
+        """out [N, 2, 13] body states; thrust_out [N, 4] rotor thrusts; touch_out [N, 5] flags."""
+        for i_b in range(self.num_envs):
+            for k in ti.static(range(2)):
+                for c in ti.static(range(3)):
+                    out[i_b, k, c] = self.pos[i_b, k][c]
+                    out[i_b, k, 7 + c] = self.vel[i_b, k][c]
+                    out[i_b, k, 10 + c] = self.omega[i_b, k][c]
+                for c in ti.static(range(4)):
+                    out[i_b, k, 3 + c] = self.quat[i_b, k][c]
+            for c in ti.static(range(4)):
+                thrust_out[i_b, c] = self.rotor_thrust[i_b][c]
+            for c in ti.static(range(NUM_TOUCH_FLAGS)):
+                touch_out[i_b, c] = self.touch[i_b, c]
+
+    @ti.kernel
+    def set_state(
+        self, src: ti.types.ndarray(), thrust: ti.types.ndarray(), mask: ti.types.ndarray()
+    ):
+        """Overwrite body states [N, 2, 13] and rotor thrusts [N, 4] where mask [N] != 0."""
+        for i_b in range(self.num_envs):
+            if mask[i_b] != 0:
+                for k in ti.static(range(2)):
+                    q = vec4(src[i_b, k, 3], src[i_b, k, 4], src[i_b, k, 5], src[i_b, k, 6])
+                    self.quat[i_b, k] = q / q.norm()
+                    self.pos[i_b, k] = vec3(src[i_b, k, 0], src[i_b, k, 1], src[i_b, k, 2])
+                    self.vel[i_b, k] = vec3(src[i_b, k, 7], src[i_b, k, 8], src[i_b, k, 9])
+                    self.omega[i_b, k] = vec3(src[i_b, k, 10], src[i_b, k, 11], src[i_b, k, 12])
+                self.rotor_thrust[i_b] = vec4(
+                    thrust[i_b, 0], thrust[i_b, 1], thrust[i_b, 2], thrust[i_b, 3]
+                )
+                for c in ti.static(range(NUM_TOUCH_FLAGS)):
+                    self.touch[i_b, c] = 0
+
+    @ti.kernel
+    def set_env_params(self, mu: ti.types.ndarray(), force: ti.types.ndarray()):
+        """Object-table friction mu [N] and external force on the object [N, 3] (N, in W)."""
+        for i_b in range(self.num_envs):
+            self.mu_table[i_b] = mu[i_b]
+            self.object_force[i_b] = vec3(force[i_b, 0], force[i_b, 1], force[i_b, 2])
+
+    # ------------------------------------------------------------------ dynamics
+    @ti.kernel
+    def advance(self, command: ti.types.ndarray(), mode: ti.i32, n_substeps: ti.i32):
+        """Run n_substeps of `params.substep` s for every env; command [N, 4] as given by mode."""
+        for i_b in range(self.num_envs):
+            for c in ti.static(range(NUM_TOUCH_FLAGS)):
+                self.touch[i_b, c] = 0
+            cmd = vec4(command[i_b, 0], command[i_b, 1], command[i_b, 2], command[i_b, 3])
+            for _ in range(n_substeps):
+                self._substep(i_b, cmd, mode)
+
+    @ti.func
+    def _substep(self, i_b, cmd: vec4, mode):
+        dt = self.p.substep
+        self._apply_rotors_and_forces(i_b, cmd, mode)
+        self._collide(i_b)
+        self._solve_contacts(i_b)
+        for k in ti.static(range(2)):
+            self.pos[i_b, k] += dt * self.vel[i_b, k]
+            self.quat[i_b, k] = quat_integrate(self.quat[i_b, k], self.omega[i_b, k], dt)
+
+    @ti.func
+    def _apply_rotors_and_forces(self, i_b, cmd: vec4, mode):
+        dt = self.p.substep
+        g = vec3(0.0, 0.0, -self.p.gravity)
+        inertia_v = ti.Vector(self.p.vehicle_inertia)
+        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
+        omega_body = rot_v.transpose() @ self.omega[i_b, VEHICLE]
+        thrust_des = ti.min(ti.max(cmd, self.p.thrust_min), self.p.thrust_max)
+        if mode != MODE_THRUST:
+            vel_cmd = cmd
+            if mode == MODE_ACTION:
+                vel_cmd = quadrotor.action_to_velocity_command(
+                    cmd, self.p.speed_xy, self.p.speed_z, self.p.heading_max, self.p.yaw_rate_max
+                )
+            vel_des = quadrotor.yaw_frame_to_world(rot_v, vel_cmd.xyz)
+            collective, torque = quadrotor.lee_velocity_control(
+                rot_v,
+                self.vel[i_b, VEHICLE],
+                omega_body,
+                vel_des,
+                vel_cmd[3],
+                self.p.vehicle_mass,
+                self.p.gravity,
+                inertia_v,
+                ti.Vector(self.p.k_vel),
+                ti.Vector(self.p.k_rot),
+                ti.Vector(self.p.k_omega),
+                self.tan_max_tilt,
+            )
+            thrust_des = quadrotor.allocate(
+                collective,
+                torque,
+                ti.Matrix(self.p.alloc_inv),
+                self.p.thrust_min,
+                self.p.thrust_max,
+            )
+        thrust = quadrotor.motor_lag(self.rotor_thrust[i_b], thrust_des, self.motor_alpha)
+        self.rotor_thrust[i_b] = thrust
+        collective, torque_body = quadrotor.rotor_wrench(thrust, ti.Matrix(self.p.alloc))
+        b3 = vec3(rot_v[0, 2], rot_v[1, 2], rot_v[2, 2])
+        self.vel[i_b, VEHICLE] += dt * (collective / self.p.vehicle_mass * b3 + g)
+        # Euler's equations in the body frame, then back to W.
+        omega_body += dt * (torque_body - omega_body.cross(inertia_v * omega_body)) / inertia_v
+        self.omega[i_b, VEHICLE] = rot_v @ omega_body
+        self.inv_inertia_w[i_b, VEHICLE] = inv_inertia_world(rot_v, 1.0 / inertia_v)
+        # object: gravity and the external force; its inertia may be anisotropic in general
+        inertia_o = ti.Vector(self.p.object_inertia)
+        rot_o = quat_to_mat(self.quat[i_b, OBJECT])
+        self.vel[i_b, OBJECT] += dt * (self.object_force[i_b] / self.p.object_mass + g)
+        omega_o = rot_o.transpose() @ self.omega[i_b, OBJECT]
+        omega_o -= dt * omega_o.cross(inertia_o * omega_o) / inertia_o
+        self.omega[i_b, OBJECT] = rot_o @ omega_o
+        self.inv_inertia_w[i_b, OBJECT] = inv_inertia_world(rot_o, 1.0 / inertia_o)
+
+    # ------------------------------------------------------------------ contacts
+    @ti.func
+    def _push(self, i_b, count, points, normal: vec3, depths, a, b, mu, flag):
+        for k in range(count):
+            slot = self.num_contacts[i_b]
+            if slot < self.p.max_contacts:
+                c = self.contact[i_b, slot]
+                c.p = vec3(points[k, 0], points[k, 1], points[k, 2])
+                c.n = normal
+                c.depth = depths[k]
+                c.a = a
+                c.b = b
+                c.mu = mu
+                c.flag = flag
+                self.contact[i_b, slot] = c
+                self.num_contacts[i_b] = slot + 1
+
+    # Shapes of one env. Boxes: table (static), object, cage (vehicle). Capsules (vehicle):
+    # 0 arm, then the feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walked by a
+    # dynamic loop so that every collision routine is compiled once.
+    @ti.func
+    def _box(self, i_b, which):
+        centre = ti.Vector(self.table_centre)
+        rot = ti.Matrix.identity(float, 3)
+        half = ti.Vector(self.p.table_half)
+        if which == BOX_OBJECT:
+            centre = self.pos[i_b, OBJECT]
+            rot = quat_to_mat(self.quat[i_b, OBJECT])
+            half = ti.Vector(self.p.object_half)
+        elif which == BOX_CAGE:
+            centre = self.pos[i_b, VEHICLE]
+            rot = quat_to_mat(self.quat[i_b, VEHICLE])
+            half = ti.Vector(self.p.cage_half)
+        return centre, rot, half
+
+    @ti.func
+    def _capsule(self, i_b, which):
+        """Capsule `which` of the vehicle in W: (a, b, radius)."""
+        pos_v = self.pos[i_b, VEHICLE]
+        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
+        a = pos_v + rot_v @ self.capsule_a[which]
+        b = pos_v + rot_v @ self.capsule_b[which]
+        return a, b, self.capsule_r[which]
+
+    @ti.func
+    def _pair_rule(self, i_b, target, vehicle_part):
+        """(body a, body b, mu, flag) for the object or a vehicle part (a) touching a target (b):
+        BOX_TABLE, BOX_OBJECT or ROOM."""
+        a = OBJECT
+        b = STATIC
+        mu = self.p.mu_object_static
+        flag = TOUCH_OBJECT_ROOM
+        if vehicle_part:
+            a = VEHICLE
+            mu = self.p.mu_vehicle_static
+            flag = TOUCH_VEHICLE_ROOM
+            if target == BOX_OBJECT:
+                b = OBJECT
+                mu = self.p.mu_vehicle_object
+                flag = TOUCH_VEHICLE_OBJECT
+            elif target == BOX_TABLE:
+                flag = TOUCH_VEHICLE_TABLE
+        elif target == BOX_TABLE:
+            mu = self.mu_table[i_b]
+            flag = TOUCH_OBJECT_TABLE
+        return a, b, mu, flag
+
+    @ti.func
+    def _collide(self, i_b):
+        margin = self.p.contact_margin
+        n_caps = self.num_capsules
+        self.num_contacts[i_b] = 0
+        # box-box: (object, table), (cage, object), (cage, table); normal from the second box
+        for pair in range(3):
+            first = BOX_OBJECT if pair == 0 else BOX_CAGE
+            second = BOX_OBJECT if pair == 1 else BOX_TABLE
+            c1, r1, h1 = self._box(i_b, first)
+            c2, r2, h2 = self._box(i_b, second)
+            if _box_gap(c1, h1, c2, r2, h2) < margin:
+                n, pts, nrm, dep = collide.box_box(c1, r1, h1, c2, r2, h2, margin)
+                a, b, mu, flag = self._pair_rule(i_b, second, first == BOX_CAGE)
+                self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+        # vehicle capsules (arm, feet) vs the object and the table
+        for pair in range(2 * n_caps):
+            target = BOX_OBJECT if pair < n_caps else BOX_TABLE
+            cap_a, cap_b, radius = self._capsule(i_b, pair % n_caps)
+            c2, r2, h2 = self._box(i_b, target)
+            reach = 0.5 * (cap_b - cap_a).norm() + radius
+            bound = vec3(reach, reach, reach) / ti.sqrt(3.0)
+            if _box_gap(0.5 * (cap_a + cap_b), bound, c2, r2, h2) < margin:
+                n, pts, nrm, dep = collide.capsule_box(cap_a, cap_b, radius, c2, r2, h2, margin)
+                a, b, mu, flag = self._pair_rule(i_b, target, True)
+                self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+        # the object's and the cage's corners vs the room
+        for pair in range(2 * NUM_PLANES):
+            body_box = BOX_OBJECT if pair < NUM_PLANES else BOX_CAGE
+            plane = self.planes[pair % NUM_PLANES]
+            c1, r1, h1 = self._box(i_b, body_box)
+            n, pts, nrm, dep = collide.box_halfspace(c1, r1, h1, plane.xyz, plane[3], margin)
+            a, b, mu, flag = self._pair_rule(i_b, ROOM, body_box == BOX_CAGE)
+            self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+        # vehicle capsules vs the room
+        for pair in range(n_caps * NUM_PLANES):
+            plane = self.planes[pair % NUM_PLANES]
+            cap_a, cap_b, radius = self._capsule(i_b, pair // NUM_PLANES)
+            n, pts, nrm, dep = collide.capsule_halfspace(
+                cap_a, cap_b, radius, plane.xyz, plane[3], margin
+            )
+            a, b, mu, flag = self._pair_rule(i_b, ROOM, True)
+            self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+
+    @ti.func
+    def _inv_mass(self, body):
+        inv = 0.0
+        if body == VEHICLE:
+            inv = 1.0 / self.p.vehicle_mass
+        elif body == OBJECT:
+            inv = 1.0 / self.p.object_mass
+        return inv
+
+    @ti.func
+    def _point_velocity(self, i_b, body, r: vec3) -> vec3:
+        v = vec3(0.0, 0.0, 0.0)
+        if body >= 0:
+            v = self.vel[i_b, body] + self.omega[i_b, body].cross(r)
+        return v
+
+    @ti.func
+    def _apply_impulse(self, i_b, c, impulse: vec3):
+        self.vel[i_b, c.a] += self._inv_mass(c.a) * impulse
+        self.omega[i_b, c.a] += self.inv_inertia_w[i_b, c.a] @ c.r_a.cross(impulse)
+        if c.b >= 0:
+            self.vel[i_b, c.b] -= self._inv_mass(c.b) * impulse
+            self.omega[i_b, c.b] -= self.inv_inertia_w[i_b, c.b] @ c.r_b.cross(impulse)
+
+    @ti.func
+    def _solve_contacts(self, i_b):
+        count = self.num_contacts[i_b]
+        zero3 = mat3(0.0)
+        for k in range(count):
+            c = self.contact[i_b, k]
+            c.r_a = c.p - self.pos[i_b, c.a]
+            inv_i_b = zero3
+            c.r_b = vec3(0.0, 0.0, 0.0)
+            if c.b >= 0:
+                c.r_b = c.p - self.pos[i_b, c.b]
+                inv_i_b = self.inv_inertia_w[i_b, c.b]
+            k_mat = contact_solver.contact_mass_matrix(
+                self._inv_mass(c.a),
+                self.inv_inertia_w[i_b, c.a],
+                c.r_a,
+                self._inv_mass(c.b),
+                inv_i_b,
+                c.r_b,
+            )
+            c.mass_n = 1.0 / c.n.dot(k_mat @ c.n)
+            c.t1, c.t2 = contact_solver.tangent_basis(c.n)
+            c.mass_t = contact_solver.tangent_mass(k_mat, c.t1, c.t2)
+            c.bias = contact_solver.normal_bias(
+                c.depth, self.p.substep, self.p.baumgarte, self.p.penetration_slop
+            )
+            c.lam_n = 0.0
+            c.lam_t = contact_solver.vec2(0.0, 0.0)
+            self.contact[i_b, k] = c
+        for _ in range(self.p.solver_iterations):
+            for k in range(count):
+                c = self.contact[i_b, k]
+                v_rel = self._point_velocity(i_b, c.a, c.r_a) - self._point_velocity(
+                    i_b, c.b, c.r_b
+                )
+                lam_n = ti.max(c.lam_n + c.mass_n * (c.bias - v_rel.dot(c.n)), 0.0)
+                self._apply_impulse(i_b, c, (lam_n - c.lam_n) * c.n)
+                c.lam_n = lam_n
+                v_rel = self._point_velocity(i_b, c.a, c.r_a) - self._point_velocity(
+                    i_b, c.b, c.r_b
+                )
+                v_t = contact_solver.vec2(v_rel.dot(c.t1), v_rel.dot(c.t2))
+                lam_t = contact_solver.project_to_cone(c.lam_t - c.mass_t @ v_t, c.mu, c.lam_n)
+                d_t = lam_t - c.lam_t
+                self._apply_impulse(i_b, c, d_t[0] * c.t1 + d_t[1] * c.t2)
+                c.lam_t = lam_t
+                self.contact[i_b, k] = c
+        for k in range(count):
+            if self.contact[i_b, k].lam_n > 0.0:
+                self.touch[i_b, self.contact[i_b, k].flag] = 1
+
+    # ------------------------------------------------------------------ depth camera
+    @ti.func
+    def _vehicle_camera(self, i_b):
+        """Vehicle camera centre (W) and rotation (columns: optical axis, left, up)."""
+        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
+        cp = ti.cos(self.p.camera_pitch_down)
+        sp = ti.sin(self.p.camera_pitch_down)
+        pitch = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
+        return self.pos[i_b, VEHICLE] + rot_v @ ti.Vector(self.p.camera_position), rot_v @ pitch
+
+    @ti.func
+    def _cast(self, i_b, origin: vec3, direction: vec3, include_cage):
+        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none)."""
+        t = raycast.ray_box(
+            origin,
+            direction,
+            ti.Vector(self.table_centre),
+            ti.Matrix.identity(float, 3),
+            ti.Vector(self.p.table_half),
+        )
+        rot_o = quat_to_mat(self.quat[i_b, OBJECT])
+        t = ti.min(
+            t,
+            raycast.ray_box(
+                origin, direction, self.pos[i_b, OBJECT], rot_o, ti.Vector(self.p.object_half)
+            ),
+        )
+        arm_a, arm_b, arm_radius = self._capsule(i_b, 0)
+        t = ti.min(t, raycast.ray_capsule(origin, direction, arm_a, arm_b, arm_radius))
+        for f in range(1, self.num_capsules):
+            foot, _, radius = self._capsule(i_b, f)
+            t = ti.min(t, raycast.ray_sphere(origin, direction, foot, radius))
+        if include_cage != 0:
+            centre, rot, half = self._box(i_b, BOX_CAGE)
+            t = ti.min(t, raycast.ray_box(origin, direction, centre, rot, half))
+        for k in range(NUM_PLANES):
+            plane = self.planes[k]
+            t = ti.min(t, raycast.ray_halfspace(origin, direction, plane.xyz, plane[3]))
+        return t
+
+    @ti.kernel
+    def render_depth(
+        self, out: ti.types.ndarray(), poses: ti.types.ndarray(), use_vehicle_camera: ti.i32
+    ):
+        """Normalised z-depth out [N, H, W] in [0, 1] (z / far; 0 nearer than `near`, 1 beyond far).
+
+        use_vehicle_camera != 0: the vehicle camera (its cage not drawn). Otherwise poses [N, 7]
+        (position, quaternion w x y z) of cameras looking along their +x with +z up, cage drawn.
+        """
+        height = out.shape[1]
+        width = out.shape[2]
+        tan_x = ti.tan(0.5 * self.p.camera_hfov)
+        tan_y = tan_x * height / width
+        for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
+            origin = vec3(0.0, 0.0, 0.0)
+            rot = ti.Matrix.identity(float, 3)
+            if use_vehicle_camera != 0:
+                origin, rot = self._vehicle_camera(i_b)
+            else:
+                origin = vec3(poses[i_b, 0], poses[i_b, 1], poses[i_b, 2])
+                rot = quat_to_mat(vec4(poses[i_b, 3], poses[i_b, 4], poses[i_b, 5], poses[i_b, 6]))
+            img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
+            img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
+            ray = rot @ vec3(1.0, -img_x, -img_y)
+            length = ray.norm()
+            t = self._cast(i_b, origin, ray / length, 1 - use_vehicle_camera)
+            z = t / length
+            value = ti.min(z / self.p.camera_far, 1.0)
+            if z < self.p.camera_near:
+                value = 0.0
+            out[i_b, iy, ix] = value
+
+
+@ti.func
+def _box_gap(c1: vec3, h1: vec3, c2: vec3, rot2: mat3, h2: vec3):
+    """Lower bound of the gap (m) between box 1 (bounding sphere) and box 2 (exact extent)."""
+    local = rot2.transpose() @ (c1 - c2)
+    return ti.max(ti.abs(local) - h2, 0.0).norm() - h1.norm()
