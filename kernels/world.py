@@ -10,7 +10,8 @@ import math
 
 import taichi as ti
 
-from . import collide, contact_solver, quadrotor, raycast
+from . import collide, quadrotor, raycast
+from .contacts import ContactSet
 from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 
@@ -55,27 +56,11 @@ class World:
         self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
         self.mu_table = ti.field(float, shape=n)
         self.touch = ti.field(ti.i32, shape=(n, NUM_TOUCH_FLAGS))
-        self.num_contacts = ti.field(ti.i32, shape=n)
-        self.contact = ti.Struct.field(
-            {
-                "p": vec3,
-                "n": vec3,
-                "depth": float,
-                "a": ti.i32,
-                "b": ti.i32,
-                "mu": float,
-                "flag": ti.i32,
-                "r_a": vec3,
-                "r_b": vec3,
-                "t1": vec3,
-                "t2": vec3,
-                "mass_n": float,
-                "mass_t": contact_solver.mat2,
-                "bias": float,
-                "lam_n": float,
-                "lam_t": contact_solver.vec2,
-            },
-            shape=(n, params.max_contacts),
+        self.contacts = ContactSet(
+            n,
+            params.max_contacts,
+            params.max_contacts // 2,
+            (1.0 / params.vehicle_mass, 1.0 / params.object_mass),
         )
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.num_capsules = 1 + len(params.feet)
@@ -155,7 +140,18 @@ class World:
         dt = self.p.substep
         self._apply_rotors_and_forces(i_b, cmd, mode)
         self._collide(i_b)
-        self._solve_contacts(i_b)
+        self.contacts.solve(
+            i_b,
+            self.pos,
+            self.vel,
+            self.omega,
+            self.inv_inertia_w,
+            self.p.substep,
+            self.p.solver_iterations,
+            self.p.baumgarte,
+            self.p.penetration_slop,
+        )
+        self.contacts.mark_touch(i_b, self.touch)
         for k in ti.static(range(2)):
             self.pos[i_b, k] += dt * self.vel[i_b, k]
             self.quat[i_b, k] = quat_integrate(self.quat[i_b, k], self.omega[i_b, k], dt)
@@ -215,22 +211,6 @@ class World:
         self.inv_inertia_w[i_b, OBJECT] = inv_inertia_world(rot_o, 1.0 / inertia_o)
 
     # ------------------------------------------------------------------ contacts
-    @ti.func
-    def _push(self, i_b, count, points, normal: vec3, depths, a, b, mu, flag):
-        for k in range(count):
-            slot = self.num_contacts[i_b]
-            if slot < self.p.max_contacts:
-                c = self.contact[i_b, slot]
-                c.p = vec3(points[k, 0], points[k, 1], points[k, 2])
-                c.n = normal
-                c.depth = depths[k]
-                c.a = a
-                c.b = b
-                c.mu = mu
-                c.flag = flag
-                self.contact[i_b, slot] = c
-                self.num_contacts[i_b] = slot + 1
-
     # Shapes of one env. Boxes: table (static), object, cage (vehicle). Capsules (vehicle):
     # 0 arm, then the feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walked by a
     # dynamic loop so that every collision routine is compiled once.
@@ -285,7 +265,7 @@ class World:
     def _collide(self, i_b):
         margin = self.p.contact_margin
         n_caps = self.num_capsules
-        self.num_contacts[i_b] = 0
+        self.contacts.clear(i_b)
         # box-box: (object, table), (cage, object), (cage, table); normal from the second box
         for pair in range(3):
             first = BOX_OBJECT if pair == 0 else BOX_CAGE
@@ -295,7 +275,7 @@ class World:
             if _box_gap(c1, h1, c2, r2, h2) < margin:
                 n, pts, nrm, dep = collide.box_box(c1, r1, h1, c2, r2, h2, margin)
                 a, b, mu, flag = self._pair_rule(i_b, second, first == BOX_CAGE)
-                self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+                self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # vehicle capsules (arm, feet) vs the object and the table
         for pair in range(2 * n_caps):
             target = BOX_OBJECT if pair < n_caps else BOX_TABLE
@@ -306,7 +286,7 @@ class World:
             if _box_gap(0.5 * (cap_a + cap_b), bound, c2, r2, h2) < margin:
                 n, pts, nrm, dep = collide.capsule_box(cap_a, cap_b, radius, c2, r2, h2, margin)
                 a, b, mu, flag = self._pair_rule(i_b, target, True)
-                self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+                self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # the object's and the cage's corners vs the room
         for pair in range(2 * NUM_PLANES):
             body_box = BOX_OBJECT if pair < NUM_PLANES else BOX_CAGE
@@ -314,7 +294,7 @@ class World:
             c1, r1, h1 = self._box(i_b, body_box)
             n, pts, nrm, dep = collide.box_halfspace(c1, r1, h1, plane.xyz, plane[3], margin)
             a, b, mu, flag = self._pair_rule(i_b, ROOM, body_box == BOX_CAGE)
-            self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+            self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # vehicle capsules vs the room
         for pair in range(n_caps * NUM_PLANES):
             plane = self.planes[pair % NUM_PLANES]
@@ -323,82 +303,7 @@ class World:
                 cap_a, cap_b, radius, plane.xyz, plane[3], margin
             )
             a, b, mu, flag = self._pair_rule(i_b, ROOM, True)
-            self._push(i_b, n, pts, nrm, dep, a, b, mu, flag)
-
-    @ti.func
-    def _inv_mass(self, body):
-        inv = 0.0
-        if body == VEHICLE:
-            inv = 1.0 / self.p.vehicle_mass
-        elif body == OBJECT:
-            inv = 1.0 / self.p.object_mass
-        return inv
-
-    @ti.func
-    def _point_velocity(self, i_b, body, r: vec3) -> vec3:
-        v = vec3(0.0, 0.0, 0.0)
-        if body >= 0:
-            v = self.vel[i_b, body] + self.omega[i_b, body].cross(r)
-        return v
-
-    @ti.func
-    def _apply_impulse(self, i_b, c, impulse: vec3):
-        self.vel[i_b, c.a] += self._inv_mass(c.a) * impulse
-        self.omega[i_b, c.a] += self.inv_inertia_w[i_b, c.a] @ c.r_a.cross(impulse)
-        if c.b >= 0:
-            self.vel[i_b, c.b] -= self._inv_mass(c.b) * impulse
-            self.omega[i_b, c.b] -= self.inv_inertia_w[i_b, c.b] @ c.r_b.cross(impulse)
-
-    @ti.func
-    def _solve_contacts(self, i_b):
-        count = self.num_contacts[i_b]
-        zero3 = mat3(0.0)
-        for k in range(count):
-            c = self.contact[i_b, k]
-            c.r_a = c.p - self.pos[i_b, c.a]
-            inv_i_b = zero3
-            c.r_b = vec3(0.0, 0.0, 0.0)
-            if c.b >= 0:
-                c.r_b = c.p - self.pos[i_b, c.b]
-                inv_i_b = self.inv_inertia_w[i_b, c.b]
-            k_mat = contact_solver.contact_mass_matrix(
-                self._inv_mass(c.a),
-                self.inv_inertia_w[i_b, c.a],
-                c.r_a,
-                self._inv_mass(c.b),
-                inv_i_b,
-                c.r_b,
-            )
-            c.mass_n = 1.0 / c.n.dot(k_mat @ c.n)
-            c.t1, c.t2 = contact_solver.tangent_basis(c.n)
-            c.mass_t = contact_solver.tangent_mass(k_mat, c.t1, c.t2)
-            c.bias = contact_solver.normal_bias(
-                c.depth, self.p.substep, self.p.baumgarte, self.p.penetration_slop
-            )
-            c.lam_n = 0.0
-            c.lam_t = contact_solver.vec2(0.0, 0.0)
-            self.contact[i_b, k] = c
-        for _ in range(self.p.solver_iterations):
-            for k in range(count):
-                c = self.contact[i_b, k]
-                v_rel = self._point_velocity(i_b, c.a, c.r_a) - self._point_velocity(
-                    i_b, c.b, c.r_b
-                )
-                lam_n = ti.max(c.lam_n + c.mass_n * (c.bias - v_rel.dot(c.n)), 0.0)
-                self._apply_impulse(i_b, c, (lam_n - c.lam_n) * c.n)
-                c.lam_n = lam_n
-                v_rel = self._point_velocity(i_b, c.a, c.r_a) - self._point_velocity(
-                    i_b, c.b, c.r_b
-                )
-                v_t = contact_solver.vec2(v_rel.dot(c.t1), v_rel.dot(c.t2))
-                lam_t = contact_solver.project_to_cone(c.lam_t - c.mass_t @ v_t, c.mu, c.lam_n)
-                d_t = lam_t - c.lam_t
-                self._apply_impulse(i_b, c, d_t[0] * c.t1 + d_t[1] * c.t2)
-                c.lam_t = lam_t
-                self.contact[i_b, k] = c
-        for k in range(count):
-            if self.contact[i_b, k].lam_n > 0.0:
-                self.touch[i_b, self.contact[i_b, k].flag] = 1
+            self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
 
     # ------------------------------------------------------------------ depth camera
     @ti.func
