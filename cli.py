@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import typer
 
-app = typer.Typer(help="Aerial non-prehensile pushing: simulate, train, evaluate, render.", no_args_is_help=True)
+app = typer.Typer(
+    help="Aerial non-prehensile pushing: simulate, train, evaluate, render.", no_args_is_help=True
+)
 
 
 @app.command()

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import tomllib
 import trimesh
 
 from aerialpush.config import SimConfig
@@ -82,7 +82,13 @@ def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
     half_edge = s["object"]["edge"] / 2
     table_x, table_y = s["table"]["top_size"]
     table_h = s["table"]["height"]
-    col, ctl, act, cam, fr = v["collision"], v["controller"], v["action"], v["camera"], s["friction"]
+    col, ctl, act, cam, fr = (
+        v["collision"],
+        v["controller"],
+        v["action"],
+        v["camera"],
+        s["friction"],
+    )
 
     def tup(x):
         return tuple(float(e) for e in x)
@@ -128,6 +134,7 @@ def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
         solver_iterations=sim.solver_iterations,
         baumgarte=sim.baumgarte,
         penetration_slop=sim.penetration_slop,
+        max_depenetration_speed=sim.max_depenetration_speed,
         contact_margin=sim.contact_margin,
         max_contacts=sim.max_contacts,
     )

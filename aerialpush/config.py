@@ -19,6 +19,7 @@ class SimConfig:
     solver_iterations: int = 8  # Gauss-Seidel sweeps of the contact solver per substep
     baumgarte: float = 0.2  # fraction of the penetration removed per substep
     penetration_slop: float = 0.0005  # m, penetration left uncorrected at rest
+    max_depenetration_speed: float = 1.0  # m/s, cap on the velocity that removes penetration
     contact_margin: float = 0.002  # m, gaps below this become speculative contacts
     max_contacts: int = 48  # per env
     arch: str = "cpu"  # "cpu" | "cuda" (Taichi backend; torch tensors follow it)
@@ -75,7 +76,11 @@ class EnvConfig:
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
-        if isinstance(self.num_envs, bool) or not isinstance(self.num_envs, int) or self.num_envs < 1:
+        if (
+            isinstance(self.num_envs, bool)
+            or not isinstance(self.num_envs, int)
+            or self.num_envs < 1
+        ):
             raise ValueError(f"num_envs must be an integer >= 1, got {self.num_envs!r}")
         if self.task not in TASKS:
             raise ValueError(f"unknown task {self.task!r}; choose one of {', '.join(TASKS)}")
@@ -119,7 +124,9 @@ def friction_values(config: EnvConfig) -> list[float]:
     """Per-env object-table mu for a config, validated to lie in [0, 2]."""
     f = config.friction
     if f is None:
-        values = training_friction(config.num_envs, config.train_friction_low, config.train_friction_high)
+        values = training_friction(
+            config.num_envs, config.train_friction_low, config.train_friction_high
+        )
     elif isinstance(f, (int, float)):
         values = [float(f)] * config.num_envs
     else:

@@ -46,7 +46,12 @@ class BodyState:
 
 
 TOUCH_NAMES = ("vehicle_object", "vehicle_table", "vehicle_room", "object_table", "object_room")
-_BODY_FIELDS = {"pos": slice(0, 3), "quat": slice(3, 7), "vel": slice(7, 10), "omega": slice(10, 13)}
+_BODY_FIELDS = {
+    "pos": slice(0, 3),
+    "quat": slice(3, 7),
+    "vel": slice(7, 10),
+    "omega": slice(10, 13),
+}
 
 
 class Simulator:
@@ -58,12 +63,16 @@ class Simulator:
         assets: scene and vehicle parameters; default: the packaged `assets/`.
     """
 
-    def __init__(self, num_envs: int, sim: SimConfig | None = None, assets: SceneAssets | None = None):
+    def __init__(
+        self, num_envs: int, sim: SimConfig | None = None, assets: SceneAssets | None = None
+    ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.sim_config = sim or SimConfig()
         self.assets = assets or load_assets()
-        self.device = init_taichi(self.sim_config.arch, self.sim_config.cpu_threads, self.sim_config.precision)
+        self.device = init_taichi(
+            self.sim_config.arch, self.sim_config.cpu_threads, self.sim_config.precision
+        )
         self.dtype = torch_dtype(self.sim_config.precision)
         self.num_envs = num_envs
         self.params = world_params(self.assets, self.sim_config)
@@ -123,6 +132,11 @@ class Simulator:
                 parts[f"{body}_{name}"] = s[:, index, sl].clone()
         return BodyState(**parts, rotor_thrust=self._thrust.clone(), touch=self._touch.bool())
 
+    def state_touch(self) -> torch.Tensor:
+        """[N, 5] int32 contact flags of the last advance call (see BodyState.touch). A view."""
+        self._refresh()
+        return self._touch
+
     def set_state(self, mask: torch.Tensor | None = None, **values: torch.Tensor) -> None:
         """Overwrite parts of the state, e.g. `set_state(object_pos=p, object_vel=v)`.
 
@@ -173,7 +187,9 @@ class Simulator:
         mu = self._as_tensor("friction", mu)
         mu = mu.expand(self.num_envs) if mu.dim() == 0 else mu
         if mu.shape != (self.num_envs,):
-            raise ValueError(f"friction must be a float or shape [{self.num_envs}], got {tuple(mu.shape)}")
+            raise ValueError(
+                f"friction must be a float or shape [{self.num_envs}], got {tuple(mu.shape)}"
+            )
         if not torch.all((mu >= 0.0) & (mu <= 2.0)):
             raise ValueError(f"friction must lie in [0, 2], got {mu.tolist()}")
         self._mu = mu.clone()
@@ -209,8 +225,12 @@ class Simulator:
         velocity = velocity.expand(self.num_envs, 3) if velocity.shape == (3,) else velocity
         yaw_rate = yaw_rate.expand(self.num_envs) if yaw_rate.dim() == 0 else yaw_rate
         if velocity.shape != (self.num_envs, 3) or yaw_rate.shape != (self.num_envs,):
-            raise ValueError(f"velocity must be [{self.num_envs}, 3] and yaw_rate [{self.num_envs}]")
-        self._set_command("velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kworld.MODE_VELOCITY)
+            raise ValueError(
+                f"velocity must be [{self.num_envs}, 3] and yaw_rate [{self.num_envs}]"
+            )
+        self._set_command(
+            "velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kworld.MODE_VELOCITY
+        )
 
     def command_thrust(self, thrust) -> None:
         """Rotor thrust set points [N, 4] in N (clamped to the motor limits; the motor lag applies)."""
@@ -220,7 +240,9 @@ class Simulator:
         value = self._as_tensor(name, value)
         value = value.expand(self.num_envs, 4) if value.shape == (4,) else value
         if value.shape != (self.num_envs, 4):
-            raise ValueError(f"{name} must have shape [{self.num_envs}, 4], got {tuple(value.shape)}")
+            raise ValueError(
+                f"{name} must have shape [{self.num_envs}, 4], got {tuple(value.shape)}"
+            )
         self._command = value.contiguous().clone()
         self._mode = mode
 
@@ -236,11 +258,15 @@ class Simulator:
         """Advance by `seconds` (rounded to whole substeps)."""
         n = round(seconds / self.substep)
         if n < 1 or not math.isfinite(seconds):
-            raise ValueError(f"seconds must be at least one substep ({self.substep} s), got {seconds}")
+            raise ValueError(
+                f"seconds must be at least one substep ({self.substep} s), got {seconds}"
+            )
         self.step(n)
 
     # ------------------------------------------------------------------ camera
-    def render_depth(self, size: int | tuple[int, int] = 64, camera_pose=None, out=None) -> torch.Tensor:
+    def render_depth(
+        self, size: int | tuple[int, int] = 64, camera_pose=None, out=None
+    ) -> torch.Tensor:
         """Depth images [N, 1, H, W] in [0, 1]: z-depth / far (0 nearer than near, 1 beyond far).
 
         camera_pose None: the vehicle camera. Otherwise [N, 7] or [7] (position m, quaternion w x y z)

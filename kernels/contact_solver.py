@@ -51,12 +51,12 @@ def tangent_mass(k: mat3, t1: vec3, t2: vec3) -> mat2:
 
 
 @ti.func
-def normal_bias(depth, dt, baumgarte, slop):
-    """Target separating velocity (m/s): push out a fraction of the penetration beyond the slop;
-    for a gap (depth < 0, speculative contact) allow closing it exactly within this substep."""
+def normal_bias(depth, dt, baumgarte, slop, max_speed):
+    """Target separating velocity (m/s): push out a fraction of the penetration beyond the slop, at
+    most max_speed; for a gap (depth < 0, speculative contact) allow closing it within this substep."""
     bias = 0.0
     if depth > slop:
-        bias = baumgarte * (depth - slop) / dt
+        bias = ti.min(baumgarte * (depth - slop) / dt, max_speed)
     elif depth < 0.0:
         bias = depth / dt
     return bias

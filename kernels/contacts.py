@@ -151,7 +151,9 @@ class ContactSet:
             omega[i_b, b] -= inv_inertia_w[i_b, b] @ angular
 
     @ti.func
-    def _prepare(self, i_b, pos: ti.template(), inv_inertia_w: ti.template(), dt, baumgarte, slop):
+    def _prepare(
+        self, i_b, pos: ti.template(), inv_inertia_w: ti.template(), dt, baumgarte, slop, max_speed
+    ):
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
             ima = self._inv_mass(m.a)
@@ -165,7 +167,7 @@ class ContactSet:
                 pt.r_b = self._offset(i_b, m.b, pt.p, pos)
                 k_mat = law.contact_mass_matrix(ima, ia, pt.r_a, imb, ib, pt.r_b)
                 pt.mass_n = 1.0 / m.n.dot(k_mat @ m.n)
-                pt.bias = law.normal_bias(pt.depth, dt, baumgarte, slop)
+                pt.bias = law.normal_bias(pt.depth, dt, baumgarte, slop, max_speed)
                 pt.lam_n = 0.0
                 self.point[i_b, k] = pt
                 centre += pt.p
@@ -197,9 +199,10 @@ class ContactSet:
         iterations: ti.template(),
         baumgarte,
         slop,
+        max_speed,
     ):
         """Sequential impulses on the bodies' velocities (fields [N, 2] in W), restitution 0."""
-        self._prepare(i_b, pos, inv_inertia_w, dt, baumgarte, slop)
+        self._prepare(i_b, pos, inv_inertia_w, dt, baumgarte, slop, max_speed)
         for _ in range(iterations):
             for j in range(self.num_manifolds[i_b]):
                 m = self.manifold[i_b, j]

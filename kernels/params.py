@@ -54,5 +54,6 @@ class WorldParams:
     solver_iterations: int
     baumgarte: float  # fraction of the penetration removed per substep
     penetration_slop: float  # m, allowed resting penetration
+    max_depenetration_speed: float  # m/s, cap on the push-out velocity
     contact_margin: float  # m, gaps below this become speculative contacts
     max_contacts: int  # per env

@@ -150,6 +150,7 @@ class World:
             self.p.solver_iterations,
             self.p.baumgarte,
             self.p.penetration_slop,
+            self.p.max_depenetration_speed,
         )
         self.contacts.mark_touch(i_b, self.touch)
         for k in ti.static(range(2)):

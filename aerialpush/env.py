@@ -1,0 +1,216 @@
+"""`PushEnv`: the batched push environment (torch tensors, Dreamer-style flags, NEXT_STEP autoreset).
+
+    import aerialpush as ap
+    env = ap.PushEnv(ap.EnvConfig(num_envs=32, task="alternating", depth=True, seed=0))
+    obs = env.reset()          # dict of torch tensors
+    obs = env.step(action)     # action: float tensor [N, 4] in [-1, 1]
+
+The step that ends an episode returns its last observation with `is_last` (and `is_terminal` for a
+true termination, not the time limit); the next `step` resets that env, ignores its action, and
+returns `is_first` with reward 0.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from aerialpush import task
+from aerialpush.config import EnvConfig, friction_values
+from aerialpush.kernels import world as kworld
+from aerialpush.simulator import Simulator
+
+
+class PushEnv:
+    """N push-task episodes in lockstep on one `Simulator` (`env.sim`).
+
+    Observation dict (all batch first): `state` [N, 16] float32 (SPEC 5), `depth` [N, 1, H, W]
+    float32 in [0, 1] when enabled, `reward` [N] float32, `is_first`, `is_last`, `is_terminal` [N]
+    bool, and `log/...` [N] float32 entries: `log/goals_completed` (this episode so far), one
+    `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`.
+    """
+
+    action_dim = 4
+
+    def __init__(self, config: EnvConfig | None = None):
+        self.config = config or EnvConfig()
+        cfg = self.config
+        self.num_envs = cfg.num_envs
+        self.sim = Simulator(cfg.num_envs, cfg.sim)
+        self.device = self.sim.device
+        self.sim.set_friction(torch.tensor(friction_values(cfg), dtype=self.sim.dtype))
+        assets = self.sim.assets
+        self._m_origin = torch.tensor(
+            assets.manipulator_origin, device=self.device, dtype=self.sim.dtype
+        )
+        self._goals = task.GoalSampler(
+            cfg, assets.table_top_size, assets.object_start[2], self.device
+        )
+        self._table_centre = torch.tensor([0.0, 0.0, assets.table_top_z], device=self.device)
+        n, dev = cfg.num_envs, self.device
+        self.goal_xy = torch.zeros(n, 2, device=dev)
+        self.prev_object_xy = torch.zeros(n, 2, device=dev)
+        self.goals_completed = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.episode_step = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.contact_steps = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.off_table_steps = torch.zeros(n, dtype=torch.int64, device=dev)
+        self._needs_reset = torch.ones(n, dtype=torch.bool, device=dev)
+        self._contact_limit = round(cfg.contact_timeout / cfg.control_dt)
+        self._off_table_limit = round(cfg.object_off_table_timeout / cfg.control_dt)
+        self._depth_buf = (
+            torch.zeros(n, 1, cfg.depth_size, cfg.depth_size, device=dev, dtype=self.sim.dtype)
+            if cfg.depth
+            else None
+        )
+
+    # ------------------------------------------------------------------ specs
+    @property
+    def obs_space(self) -> dict[str, tuple[tuple[int, ...], torch.dtype]]:
+        """Name -> (per-env shape, dtype) of the model inputs and flags."""
+        space = {
+            "state": ((task.STATE_DIM,), torch.float32),
+            "reward": ((), torch.float32),
+            "is_first": ((), torch.bool),
+            "is_last": ((), torch.bool),
+            "is_terminal": ((), torch.bool),
+        }
+        if self.config.depth:
+            size = self.config.depth_size
+            space["depth"] = ((1, size, size), torch.float32)
+        return space
+
+    @property
+    def act_space(self) -> tuple[tuple[int, ...], float, float]:
+        """(shape, low, high) of one env's action."""
+        return (self.action_dim,), -1.0, 1.0
+
+    # ------------------------------------------------------------------ API
+    def reset(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Start new episodes in all envs (or where mask [N] is True); returns the observation."""
+        mask = self._check_mask(mask)
+        self._reset_envs(mask)
+        self._needs_reset &= ~mask
+        zeros = torch.zeros(self.num_envs, device=self.device)
+        terms = {name: zeros for name in task.REWARD_TERMS}
+        flags = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        return self._observe(self._kinematics(), zeros, terms, mask, flags, flags)
+
+    def step(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Advance 0.1 s with action [N, 4] in [-1, 1] (clipped); see the class docstring."""
+        action = self._check_action(action)
+        resetting = self._needs_reset.clone()
+        self.sim.command_action(action)
+        self.sim.step(self.config.substeps_per_step)
+        touch = self.sim.state_touch()
+        self._reset_envs(resetting)
+
+        kin = self._kinematics()
+        obj_xy = kin.p_o[:, :2].float()
+        d_og = task.goal_distance(obj_xy, self.goal_xy)
+        delta = task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
+        terms = task.reward_terms(
+            kin, delta, d_og, self.config.reward, self.config.completion_radius
+        )
+        live = ~resetting
+        terms = {k: torch.where(live, v.float(), 0.0) for k, v in terms.items()}
+        reward = sum(terms.values())
+
+        # completions switch the goal; the observation then refers to the new goal
+        done_goal = live & (d_og < self.config.completion_radius)
+        if done_goal.any():
+            self.goals_completed += done_goal.long()
+            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal])
+            self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
+
+        self.episode_step += live.long()
+        terminal = live & self._terminated(kin, touch)
+        time_up = live & (self.episode_step >= self.config.episode_steps)
+        last = terminal | time_up
+        self._needs_reset = last
+        obs = self._observe(kin, reward, terms, resetting, last, terminal)
+        self.prev_object_xy = obj_xy.clone()
+        return obs
+
+    # ------------------------------------------------------------------ internals
+    def _kinematics(self) -> task.Kinematics:
+        return task.kinematics(self.sim.raw_state(), self._m_origin)
+
+    def _reset_envs(self, mask: torch.Tensor) -> None:
+        if not mask.any():
+            return
+        self.sim.reset(mask)
+        start_xy = self.sim.start_state()[1, 0:2].float().expand(int(mask.sum()), 2)
+        self.goal_xy[mask] = self._goals.first(start_xy).to(self.goal_xy.dtype)
+        self.prev_object_xy[mask] = start_xy
+        for counter in (
+            self.goals_completed,
+            self.episode_step,
+            self.contact_steps,
+            self.off_table_steps,
+        ):
+            counter[mask] = 0
+
+    def _terminated(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
+        cfg = self.config
+        other = touch[:, kworld.TOUCH_VEHICLE_ROOM].bool()
+        if not cfg.eval_mode:
+            other |= touch[:, kworld.TOUCH_VEHICLE_TABLE].bool()
+        self.contact_steps = torch.where(other, self.contact_steps + 1, 0)
+        on_table = touch[:, kworld.TOUCH_OBJECT_TABLE].bool()
+        self.off_table_steps = torch.where(on_table, 0, self.off_table_steps + 1)
+        far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
+        broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
+        return (
+            (self.contact_steps >= self._contact_limit)
+            | (self.off_table_steps >= self._off_table_limit)
+            | far
+            | broken
+        )
+
+    def _observe(self, kin, reward, terms, first, last, terminal) -> dict[str, torch.Tensor]:
+        obj_xy = kin.p_o[:, :2].float()
+        d_og = task.goal_distance(obj_xy, self.goal_xy)
+        delta = torch.where(
+            first, 0.0, task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
+        )
+        goal = self._goals.with_height(self.goal_xy).to(kin.p_m.dtype)
+        state = task.observation(kin, goal, d_og.to(kin.p_m.dtype), delta.to(kin.p_m.dtype))
+        obs = {
+            "state": state.float(),
+            "reward": reward.float(),
+            "is_first": first.clone(),
+            "is_last": last.clone(),
+            "is_terminal": terminal.clone(),
+            "log/goals_completed": self.goals_completed.float(),
+            "log/friction": self.sim.friction.float(),
+            "log/episode_step": self.episode_step.float(),
+        }
+        for name, value in terms.items():
+            obs[f"log/reward_{name}"] = value.float()
+        if self._depth_buf is not None:
+            obs["depth"] = (
+                self.sim.render_depth(self.config.depth_size, out=self._depth_buf).float().clone()
+            )
+        return obs
+
+    def _check_mask(self, mask) -> torch.Tensor:
+        if mask is None:
+            return torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        mask = torch.as_tensor(mask, device=self.device)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"reset mask must have shape [{self.num_envs}], got {tuple(mask.shape)}"
+            )
+        return mask.bool()
+
+    def _check_action(self, action) -> torch.Tensor:
+        action = torch.as_tensor(action)
+        if action.shape != (self.num_envs, self.action_dim):
+            raise ValueError(
+                f"action must have shape [{self.num_envs}, {self.action_dim}], got {tuple(action.shape)}"
+            )
+        if not action.is_floating_point():
+            raise ValueError(f"action must be a float tensor, got dtype {action.dtype}")
+        if not torch.isfinite(action).all():
+            bad = (~torch.isfinite(action)).any(-1).nonzero().flatten().tolist()
+            raise ValueError(f"action has non-finite values in envs {bad}")
+        return action.to(device=self.device, dtype=self.sim.dtype)

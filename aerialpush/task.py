@@ -1,0 +1,166 @@
+"""The push task: observation vector, reward terms, goals and termination tests (SPEC 5-7).
+
+Pure functions of batched body states (torch, [N, ...]); the environment (env.py) owns the episode
+bookkeeping and calls these.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from aerialpush.config import EnvConfig, RewardConfig
+
+STATE_DIM = 16
+REWARD_TERMS = ("approach_xy", "approach_z", "progress", "completion")
+
+
+def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
+    """[N, 4] (w, x, y, z) -> [N, 3, 3] body-to-world rotations."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        -1,
+    ).reshape(*q.shape[:-1], 3, 3)  # fmt: skip
+
+
+def f_plus(d: torch.Tensor, gain: float) -> torch.Tensor:
+    """Paper eq. 5: g / (1 + d^2)."""
+    return gain / (1.0 + d * d)
+
+
+def f_minus(d: torch.Tensor, gain: float, threshold: float) -> torch.Tensor:
+    """Paper eq. 6: f+(d, g) - g - 1 beyond the threshold, else -1."""
+    return torch.where(d > threshold, f_plus(d, gain) - gain - 1.0, torch.full_like(d, -1.0))
+
+
+def f_delta(delta: torch.Tensor, gain: float) -> torch.Tensor:
+    """Paper eq. 7: g * delta d."""
+    return gain * delta
+
+
+def f_impulse(d: torch.Tensor, gain: float, threshold: float) -> torch.Tensor:
+    """Paper eq. 8: g inside the threshold, else 0."""
+    return torch.where(d < threshold, torch.full_like(d, gain), torch.zeros_like(d))
+
+
+@dataclass
+class Kinematics:
+    """Quantities of the task derived from the body states, all [N, ...] in SI units."""
+
+    rot: torch.Tensor  # [N, 3, 3] vehicle body to world
+    p_m: torch.Tensor  # [N, 3] manipulator frame origin in W
+    p_o: torch.Tensor  # [N, 3] object centre in W
+    vel_body: torch.Tensor  # [N, 3]
+    omega_body: torch.Tensor  # [N, 3]
+    vehicle_pos: torch.Tensor  # [N, 3]
+
+
+def kinematics(raw: torch.Tensor, manipulator_origin: torch.Tensor) -> Kinematics:
+    """raw [N, 2, 13] simulator state -> Kinematics; manipulator_origin [3] in B."""
+    rot = quat_to_matrix(raw[:, 0, 3:7])
+    p_v = raw[:, 0, 0:3]
+    rot_t = rot.transpose(1, 2)
+    return Kinematics(
+        rot=rot,
+        p_m=p_v + rot @ manipulator_origin,
+        p_o=raw[:, 1, 0:3],
+        vel_body=(rot_t @ raw[:, 0, 7:10, None])[..., 0],
+        omega_body=(rot_t @ raw[:, 0, 10:13, None])[..., 0],
+        vehicle_pos=p_v,
+    )
+
+
+def goal_distance(p_o_xy: torch.Tensor, goal_xy: torch.Tensor) -> torch.Tensor:
+    return (p_o_xy - goal_xy).norm(dim=-1)
+
+
+def observation(
+    kin: Kinematics, goal: torch.Tensor, d_og: torch.Tensor, delta_d_og: torch.Tensor
+) -> torch.Tensor:
+    """SPEC 5 state vector [N, 16]: roll, pitch, v_B, w_B, d_mo, u_mo (M), d_og^xy, delta d_og^xy,
+    u_mg^xy (M, normalised in 2-D). goal [N, 3] in W."""
+    rot = kin.rot
+    roll = torch.atan2(rot[:, 2, 1], rot[:, 2, 2])
+    pitch = torch.asin((-rot[:, 2, 0]).clamp(-1.0, 1.0))
+    rot_t = rot.transpose(1, 2)
+    to_obj = kin.p_o - kin.p_m
+    d_mo = to_obj.norm(dim=-1)
+    u_mo = (rot_t @ to_obj[..., None])[..., 0] / d_mo.clamp_min(1e-9)[:, None]
+    to_goal = (rot_t @ (goal - kin.p_m)[..., None])[..., 0][:, :2]
+    u_mg = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    parts = [roll[:, None], pitch[:, None], kin.vel_body, kin.omega_body, d_mo[:, None], u_mo]
+    parts += [d_og[:, None], delta_d_og[:, None], u_mg]
+    return torch.cat(parts, dim=-1)
+
+
+def reward_terms(
+    kin: Kinematics,
+    delta_d_og: torch.Tensor,
+    d_og: torch.Tensor,
+    cfg: RewardConfig,
+    completion_radius: float,
+) -> dict[str, torch.Tensor]:
+    """SPEC 6 reward terms, each [N]; their sum is the reward."""
+    d_mo_xy = (kin.p_m[:, :2] - kin.p_o[:, :2]).norm(dim=-1)
+    d_mo_z = (kin.p_m[:, 2] - kin.p_o[:, 2]).abs()
+    d_q = (1.0 - kin.rot[:, 2, 2]).abs()
+    return {
+        "approach_xy": f_minus(d_mo_xy, cfg.approach_xy_gain, cfg.approach_xy_threshold)
+        * (1.0 + f_plus(d_q, cfg.tilt_gain)),
+        "approach_z": f_minus(d_mo_z, cfg.approach_z_gain, cfg.approach_z_threshold),
+        "progress": f_delta(delta_d_og, cfg.progress_gain),
+        "completion": f_impulse(d_og, cfg.completion_gain, completion_radius),
+    }
+
+
+class GoalSampler:
+    """Goals on the table top: the alternating pair, or uniform draws that keep their distance."""
+
+    def __init__(
+        self, config: EnvConfig, table_top_size: tuple[float, float], goal_z: float, device
+    ):
+        self.config = config
+        self.device = device
+        self.goal_z = goal_z
+        margin = config.random_goal_edge_margin
+        self.half_range = torch.tensor(
+            [table_top_size[0] / 2 - margin, table_top_size[1] / 2 - margin]
+        )
+        self.generator = torch.Generator(device="cpu").manual_seed(config.seed)
+
+    def first(self, object_xy: torch.Tensor) -> torch.Tensor:
+        """Goals [n, 2] for new episodes: the far end (alternating) or a draw (random)."""
+        if self.config.task == "alternating":
+            x = self.config.alternating_goal_x
+            far = torch.where(object_xy[:, 0] < 0, torch.full_like(object_xy[:, 0], x), -x)
+            return torch.stack([far, torch.zeros_like(far)], -1)
+        return self._draw(object_xy, object_xy)
+
+    def next(self, previous: torch.Tensor, object_xy: torch.Tensor) -> torch.Tensor:
+        """Goals [n, 2] after completing `previous` [n, 2]."""
+        if self.config.task == "alternating":
+            return torch.stack([-previous[:, 0], previous[:, 1]], -1)
+        return self._draw(previous, object_xy)
+
+    def _draw(self, previous: torch.Tensor, object_xy: torch.Tensor) -> torch.Tensor:
+        n = previous.shape[0]
+        out = torch.zeros(n, 2)
+        todo = torch.ones(n, dtype=torch.bool)
+        prev = previous.detach().cpu().float()
+        obj = object_xy.detach().cpu().float()
+        sep = self.config.random_goal_min_separation
+        while todo.any():
+            cand = (torch.rand(n, 2, generator=self.generator) * 2 - 1) * self.half_range
+            ok = todo & ((cand - prev).norm(dim=-1) >= sep) & ((cand - obj).norm(dim=-1) >= sep)
+            out[ok] = cand[ok]
+            todo &= ~ok
+        return out.to(device=self.device, dtype=previous.dtype)
+
+    def with_height(self, goal_xy: torch.Tensor) -> torch.Tensor:
+        return torch.cat([goal_xy, torch.full_like(goal_xy[:, :1], self.goal_z)], -1)
