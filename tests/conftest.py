@@ -1,0 +1,21 @@
+"""Shared fixtures: one Taichi runtime per test process (CPU, f32) and reusable simulators."""
+
+import pytest
+import torch
+
+import aerialpush as ap
+
+
+@pytest.fixture(scope="session")
+def sim4() -> ap.Simulator:
+    """A 4-env simulator; tests reset it and set what they need."""
+    return ap.Simulator(4)
+
+
+@pytest.fixture()
+def sim(sim4: ap.Simulator) -> ap.Simulator:
+    sim4.reset()
+    sim4.set_friction(0.5)
+    sim4.set_object_force(torch.zeros(3))
+    sim4.command_velocity(torch.zeros(3))
+    return sim4
