@@ -25,6 +25,9 @@ class SimConfig:
     arch: str = "cpu"  # "cpu" | "cuda" (Taichi backend; torch tensors follow it)
     cpu_threads: int = 0  # 0: all cores
     precision: str = "f32"  # "f32" | "f64"
+    # Taichi's IR optimiser makes the fused substep kernel ~8 % faster but takes ~55 s (vs ~4 s)
+    # to compile it on a 2-core CPU, once per batch size and process; off by default.
+    optimize_kernels: bool = False
 
     def __post_init__(self):
         if not 0.0 < self.substep <= 0.005:

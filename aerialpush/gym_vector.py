@@ -26,7 +26,9 @@ class PushVectorEnv(gym.vector.VectorEnv):
             spaces["depth"] = gym.spaces.Box(0.0, 1.0, (1, size, size), np.float32)
         self.single_observation_space = gym.spaces.Dict(spaces)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
 
     def _split(self, obs: dict[str, torch.Tensor]):

@@ -5,20 +5,22 @@ from __future__ import annotations
 import taichi as ti
 import torch
 
-_active: tuple[str, int, str] | None = None
+_active: tuple | None = None
 
 
-def init_taichi(arch: str = "cpu", cpu_threads: int = 0, precision: str = "f32") -> torch.device:
+def init_taichi(
+    arch: str = "cpu", cpu_threads: int = 0, precision: str = "f32", optimize: bool = False
+) -> torch.device:
     """Initialise Taichi once per process; later calls must ask for the same settings.
 
     Returns the torch device whose tensors the kernels read and write without copies.
     """
     global _active
-    wanted = (arch, cpu_threads, precision)
+    wanted = (arch, cpu_threads, precision, optimize)
     if _active is not None:
         if _active != wanted:
             raise RuntimeError(
-                f"Taichi is already running with (arch, cpu_threads, precision) = {_active}; "
+                f"Taichi is already running with (arch, threads, precision, optimize) = {_active}; "
                 f"a process can use only one setting, got {wanted}"
             )
         return torch_device(arch)
@@ -28,6 +30,7 @@ def init_taichi(arch: str = "cpu", cpu_threads: int = 0, precision: str = "f32")
         fast_math=precision != "f64",
         random_seed=0,
         log_level=ti.WARN,
+        advanced_optimization=optimize,
     )
     if arch == "cpu" and cpu_threads > 0:
         kwargs["cpu_max_num_threads"] = cpu_threads

@@ -100,7 +100,9 @@ def test_bad_actions_raise_and_leave_state_untouched():
     nan[2, 1] = float("nan")
     inf = torch.zeros(4, 4)
     inf[0, 0] = float("inf")
-    for action, message in zip([*bad, nan, inf], ["shape", "shape", "float", r"envs \[2\]", r"envs \[0\]"]):
+    for action, message in zip(
+        [*bad, nan, inf], ["shape", "shape", "float", r"envs \[2\]", r"envs \[0\]"]
+    ):
         with pytest.raises(ValueError, match=message):
             env.step(action)
     assert torch.equal(env.sim.raw_state(), before)

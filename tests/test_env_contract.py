@@ -14,7 +14,9 @@ HOVER = torch.tensor([-1.0, 0.0, 0.0, 0.0])  # zero planar speed, no climb, no y
 
 @pytest.fixture(scope="module")
 def env():
-    return ap.PushEnv(ap.EnvConfig(num_envs=N, task="alternating", depth=True, depth_size=32, seed=0))
+    return ap.PushEnv(
+        ap.EnvConfig(num_envs=N, task="alternating", depth=True, depth_size=32, seed=0)
+    )
 
 
 @pytest.fixture()
@@ -37,7 +39,14 @@ def test_shapes_and_dtypes(fresh):
         assert obs[flag].shape == (N,) and obs[flag].dtype == torch.bool
     for key in ("goals_completed", "reward_approach_xy", "reward_approach_z", "reward_progress"):
         assert obs[f"log/{key}"].shape == (N,)
-    assert set(fresh.obs_space) >= {"state", "depth", "reward", "is_first", "is_last", "is_terminal"}
+    assert set(fresh.obs_space) >= {
+        "state",
+        "depth",
+        "reward",
+        "is_first",
+        "is_last",
+        "is_terminal",
+    }
 
 
 def test_reset_observation_is_first(fresh):
@@ -97,7 +106,9 @@ def test_object_off_table_terminates_after_two_seconds(fresh):
 
 def test_vehicle_contact_with_floor_terminates_after_two_seconds(fresh):
     # vehicle standing on its feet on the floor, commanded down
-    fresh.sim.set_state(vehicle_pos=torch.tensor([-1.5, 1.0, 0.114]), mask=torch.tensor([0, 1, 0, 0]))
+    fresh.sim.set_state(
+        vehicle_pos=torch.tensor([-1.5, 1.0, 0.114]), mask=torch.tensor([0, 1, 0, 0])
+    )
     down = hover()
     down[:, 2] = -1.0
     t, obs = _run_until_last(fresh, down)
@@ -191,7 +202,9 @@ def test_training_friction_spread():
 
 
 def test_friction_assignment_per_env(fresh):
-    assert fresh.sim.friction.tolist() == pytest.approx(training_friction(N, (0.05, 0.3), (0.55, 0.8)))
+    assert fresh.sim.friction.tolist() == pytest.approx(
+        training_friction(N, (0.05, 0.3), (0.55, 0.8))
+    )
     obs = fresh.step(hover())
     assert obs["log/friction"].tolist() == pytest.approx(fresh.sim.friction.tolist())
     cfg = ap.EnvConfig(num_envs=3, friction=[0.2, 0.4, 0.6], depth=False)
