@@ -16,7 +16,7 @@ class SimConfig:
     """Physics integration and the Taichi backend."""
 
     substep: float = 0.005  # s, physics step; the controller runs every substep
-    solver_iterations: int = 8  # Gauss-Seidel sweeps of the contact solver per substep
+    solver_iterations: int = 4  # Gauss-Seidel sweeps of the contact solver per substep
     baumgarte: float = 0.2  # fraction of the penetration removed per substep
     penetration_slop: float = 0.0005  # m, penetration left uncorrected at rest
     max_depenetration_speed: float = 1.0  # m/s, cap on the velocity that removes penetration

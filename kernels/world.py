@@ -52,6 +52,7 @@ class World:
         self.vel = ti.Vector.field(3, float, shape=(n, 2))
         self.omega = ti.Vector.field(3, float, shape=(n, 2))
         self.inv_inertia_w = ti.Matrix.field(3, 3, float, shape=(n, 2))
+        self.rot = ti.Matrix.field(3, 3, float, shape=(n, 2))  # body to W, refreshed per substep
         self.rotor_thrust = ti.Vector.field(4, float, shape=n)
         self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
         self.mu_table = ti.field(float, shape=n)
@@ -76,6 +77,18 @@ class World:
         room = [(0, 0, 1, 0), (1, 0, 0, -s), (-1, 0, 0, -s), (0, 1, 0, -s), (0, -1, 0, -s)]
         for k, plane in enumerate([*room, (0, 0, -1, -top)]):
             self.planes[k] = plane
+        corners = [
+            (sx * params.cage_half[0], sy * params.cage_half[1], sz * params.cage_half[2])
+            for sx in (-1, 1)
+            for sy in (-1, 1)
+            for sz in (-1, 1)
+        ]
+        reach = [math.dist((0, 0, 0), c) for c in corners]
+        reach += [math.dist((0, 0, 0), e) + r for a, b, r in ends for e in (a, b)]
+        self.vehicle_radius = max(
+            reach
+        )  # m, bounding sphere of all vehicle shapes about B's origin
+        self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
         self.motor_alpha = 1.0 - math.exp(-params.substep / params.motor_time_constant)
         self.tan_max_tilt = math.tan(params.max_tilt)
 
@@ -212,7 +225,8 @@ class World:
         self.inv_inertia_w[i_b, OBJECT] = inv_inertia_world(rot_o, 1.0 / inertia_o)
 
     # ------------------------------------------------------------------ contacts
-    # Shapes of one env. Boxes: table (static), object, cage (vehicle). Capsules (vehicle):
+    # Shapes of one env. Boxes: table (static), object, cage (vehicle).
+    # Capsules (vehicle):
     # 0 arm, then the feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walked by a
     # dynamic loop so that every collision routine is compiled once.
     @ti.func
@@ -222,11 +236,11 @@ class World:
         half = ti.Vector(self.p.table_half)
         if which == BOX_OBJECT:
             centre = self.pos[i_b, OBJECT]
-            rot = quat_to_mat(self.quat[i_b, OBJECT])
+            rot = self.rot[i_b, OBJECT]
             half = ti.Vector(self.p.object_half)
         elif which == BOX_CAGE:
             centre = self.pos[i_b, VEHICLE]
-            rot = quat_to_mat(self.quat[i_b, VEHICLE])
+            rot = self.rot[i_b, VEHICLE]
             half = ti.Vector(self.p.cage_half)
         return centre, rot, half
 
@@ -234,7 +248,7 @@ class World:
     def _capsule(self, i_b, which):
         """Capsule `which` of the vehicle in W: (a, b, radius)."""
         pos_v = self.pos[i_b, VEHICLE]
-        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
+        rot_v = self.rot[i_b, VEHICLE]
         a = pos_v + rot_v @ self.capsule_a[which]
         b = pos_v + rot_v @ self.capsule_b[which]
         return a, b, self.capsule_r[which]
@@ -267,6 +281,8 @@ class World:
         margin = self.p.contact_margin
         n_caps = self.num_capsules
         self.contacts.clear(i_b)
+        for k in ti.static(range(2)):
+            self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
         # box-box: (object, table), (cage, object), (cage, table); normal from the second box
         for pair in range(3):
             first = BOX_OBJECT if pair == 0 else BOX_CAGE
@@ -278,33 +294,40 @@ class World:
                 a, b, mu, flag = self._pair_rule(i_b, second, first == BOX_CAGE)
                 self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # vehicle capsules (arm, feet) vs the object and the table
-        for pair in range(2 * n_caps):
-            target = BOX_OBJECT if pair < n_caps else BOX_TABLE
-            cap_a, cap_b, radius = self._capsule(i_b, pair % n_caps)
+        pos_v = self.pos[i_b, VEHICLE]
+        for target in range(BOX_TABLE, BOX_OBJECT + 1):
             c2, r2, h2 = self._box(i_b, target)
-            reach = 0.5 * (cap_b - cap_a).norm() + radius
-            bound = vec3(reach, reach, reach) / ti.sqrt(3.0)
-            if _box_gap(0.5 * (cap_a + cap_b), bound, c2, r2, h2) < margin:
-                n, pts, nrm, dep = collide.capsule_box(cap_a, cap_b, radius, c2, r2, h2, margin)
-                a, b, mu, flag = self._pair_rule(i_b, target, True)
-                self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
-        # the object's and the cage's corners vs the room
-        for pair in range(2 * NUM_PLANES):
-            body_box = BOX_OBJECT if pair < NUM_PLANES else BOX_CAGE
-            plane = self.planes[pair % NUM_PLANES]
-            c1, r1, h1 = self._box(i_b, body_box)
-            n, pts, nrm, dep = collide.box_halfspace(c1, r1, h1, plane.xyz, plane[3], margin)
-            a, b, mu, flag = self._pair_rule(i_b, ROOM, body_box == BOX_CAGE)
+            if _box_gap(pos_v, vec3(self.vehicle_half_bound), c2, r2, h2) < margin:
+                for cap in range(n_caps):
+                    cap_a, cap_b, radius = self._capsule(i_b, cap)
+                    reach = (0.5 * (cap_b - cap_a).norm() + radius) / ti.sqrt(3.0)
+                    if _box_gap(0.5 * (cap_a + cap_b), vec3(reach), c2, r2, h2) < margin:
+                        n, pts, nrm, dep = collide.capsule_box(
+                            cap_a, cap_b, radius, c2, r2, h2, margin
+                        )
+                        a, b, mu, flag = self._pair_rule(i_b, target, True)
+                        self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+        # the object and the vehicle (cage corners, capsules) vs the floor, walls and ceiling
+        pos_o, rot_o, half_o = self._box(i_b, BOX_OBJECT)
+        for k in range(NUM_PLANES):
+            plane = self.planes[k]
+            normal = plane.xyz
+            n, pts, nrm, dep = collide.box_halfspace(pos_o, rot_o, half_o, normal, plane[3], margin)
+            a, b, mu, flag = self._pair_rule(i_b, ROOM, False)
             self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
-        # vehicle capsules vs the room
-        for pair in range(n_caps * NUM_PLANES):
-            plane = self.planes[pair % NUM_PLANES]
-            cap_a, cap_b, radius = self._capsule(i_b, pair // NUM_PLANES)
-            n, pts, nrm, dep = collide.capsule_halfspace(
-                cap_a, cap_b, radius, plane.xyz, plane[3], margin
-            )
-            a, b, mu, flag = self._pair_rule(i_b, ROOM, True)
-            self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+            if normal.dot(pos_v) - plane[3] < self.vehicle_radius + margin:
+                c1, r1, h1 = self._box(i_b, BOX_CAGE)
+                a, b, mu, flag = self._pair_rule(i_b, ROOM, True)
+                nv, pts_v, nrm_v, dep_v = collide.box_halfspace(
+                    c1, r1, h1, normal, plane[3], margin
+                )
+                self.contacts.push(i_b, nv, pts_v, nrm_v, dep_v, a, b, mu, flag)
+                for cap in range(n_caps):
+                    cap_a, cap_b, radius = self._capsule(i_b, cap)
+                    nc, pts_c, nrm_c, dep_c = collide.capsule_halfspace(
+                        cap_a, cap_b, radius, normal, plane[3], margin
+                    )
+                    self.contacts.push(i_b, nc, pts_c, nrm_c, dep_c, a, b, mu, flag)
 
     # ------------------------------------------------------------------ depth camera
     @ti.func
