@@ -47,7 +47,8 @@ def ray_sphere(origin: vec3, direction: vec3, centre: vec3, radius):
 
 @ti.func
 def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
-    """Cylinder part by the quadratic in the plane normal to the axis, then both end spheres."""
+    """Cylinder part by the quadratic in the plane normal to the axis, then both end spheres
+    (a sphere when a == b)."""
     axis = b - a
     length_sq = axis.dot(axis)
     oa = origin - a
@@ -58,13 +59,14 @@ def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
     qc = length_sq * oa.dot(oa) - oa_axis * oa_axis - radius * radius * length_sq
     t = NO_HIT
     disc = qb * qb - qa * qc
-    if qa > 1e-12 and disc >= 0.0:
+    if length_sq > 1e-12 and qa > 1e-12 and disc >= 0.0:
         root = (-qb - ti.sqrt(disc)) / qa
         along = oa_axis + root * d_axis
         if root > 0.0 and along > 0.0 and along < length_sq:
             t = root
     t = ti.min(t, ray_sphere(origin, direction, a, radius))
-    t = ti.min(t, ray_sphere(origin, direction, b, radius))
+    if length_sq > 1e-12:
+        t = ti.min(t, ray_sphere(origin, direction, b, radius))
     return t
 
 

@@ -52,7 +52,7 @@ class World:
         self.vel = ti.Vector.field(3, float, shape=(n, 2))
         self.omega = ti.Vector.field(3, float, shape=(n, 2))
         self.inv_inertia_w = ti.Matrix.field(3, 3, float, shape=(n, 2))
-        self.rot = ti.Matrix.field(3, 3, float, shape=(n, 2))  # body to W, refreshed per substep
+        self.rot = ti.Matrix.field(3, 3, float, shape=(n, 2))  # body to W, refreshed before use
         self.rotor_thrust = ti.Vector.field(4, float, shape=n)
         self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
         self.mu_table = ti.field(float, shape=n)
@@ -69,6 +69,12 @@ class World:
         self.capsule_b = ti.Vector.field(3, float, shape=self.num_capsules)
         self.capsule_r = ti.field(float, shape=self.num_capsules)
         self.planes = ti.Vector.field(4, float, shape=NUM_PLANES)  # (normal, offset)
+        self.capsule_world = ti.Vector.field(
+            3, float, shape=(n, self.num_capsules, 2)
+        )  # render cache
+        self.capsule_visible = ti.field(ti.i32, shape=(n, self.num_capsules))
+        self.camera_origin = ti.Vector.field(3, float, shape=n)
+        self.camera_rot = ti.Matrix.field(3, 3, float, shape=n)
         ends = [(params.arm_start, params.arm_end, params.arm_radius)]
         ends += [(f, f, params.foot_radius) for f in params.feet]
         for k, (a, b, r) in enumerate(ends):
@@ -333,7 +339,7 @@ class World:
     @ti.func
     def _vehicle_camera(self, i_b):
         """Vehicle camera centre (W) and rotation (columns: optical axis, left, up)."""
-        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
+        rot_v = self.rot[i_b, VEHICLE]
         cp = ti.cos(self.p.camera_pitch_down)
         sp = ti.sin(self.p.camera_pitch_down)
         pitch = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
@@ -341,29 +347,25 @@ class World:
 
     @ti.func
     def _cast(self, i_b, origin: vec3, direction: vec3, include_cage):
-        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none)."""
-        t = raycast.ray_box(
-            origin,
-            direction,
-            ti.Vector(self.table_centre),
-            ti.Matrix.identity(float, 3),
-            ti.Vector(self.p.table_half),
-        )
-        rot_o = quat_to_mat(self.quat[i_b, OBJECT])
-        t = ti.min(
-            t,
-            raycast.ray_box(
-                origin, direction, self.pos[i_b, OBJECT], rot_o, ti.Vector(self.p.object_half)
-            ),
-        )
-        arm_a, arm_b, arm_radius = self._capsule(i_b, 0)
-        t = ti.min(t, raycast.ray_capsule(origin, direction, arm_a, arm_b, arm_radius))
-        for f in range(1, self.num_capsules):
-            foot, _, radius = self._capsule(i_b, f)
-            t = ti.min(t, raycast.ray_sphere(origin, direction, foot, radius))
+        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none).
+        Reads the rotations and capsule ends that `render_depth` caches per env."""
+        eye = ti.Matrix.identity(float, 3)
+        table_c = ti.Vector(self.table_centre)
+        t = raycast.ray_box(origin, direction, table_c, eye, ti.Vector(self.p.table_half))
+        pos_o = self.pos[i_b, OBJECT]
+        half_o = ti.Vector(self.p.object_half)
+        t = ti.min(t, raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o))
+        for c in range(self.num_capsules):
+            if self.capsule_visible[i_b, c] != 0:
+                cap_a = self.capsule_world[i_b, c, 0]
+                cap_b = self.capsule_world[i_b, c, 1]
+                t = ti.min(
+                    t, raycast.ray_capsule(origin, direction, cap_a, cap_b, self.capsule_r[c])
+                )
         if include_cage != 0:
-            centre, rot, half = self._box(i_b, BOX_CAGE)
-            t = ti.min(t, raycast.ray_box(origin, direction, centre, rot, half))
+            pos_v = self.pos[i_b, VEHICLE]
+            half_v = ti.Vector(self.p.cage_half)
+            t = ti.min(t, raycast.ray_box(origin, direction, pos_v, self.rot[i_b, VEHICLE], half_v))
         for k in range(NUM_PLANES):
             plane = self.planes[k]
             t = ti.min(t, raycast.ray_halfspace(origin, direction, plane.xyz, plane[3]))
@@ -382,7 +384,14 @@ class World:
         width = out.shape[2]
         tan_x = ti.tan(0.5 * self.p.camera_hfov)
         tan_y = tan_x * height / width
-        for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
+        # per env: body rotations, capsule ends and the camera pose, once (not once per pixel)
+        for i_b in range(self.num_envs):
+            for k in ti.static(range(2)):
+                self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
+            for c in range(self.num_capsules):
+                cap_a, cap_b, _ = self._capsule(i_b, c)
+                self.capsule_world[i_b, c, 0] = cap_a
+                self.capsule_world[i_b, c, 1] = cap_b
             origin = vec3(0.0, 0.0, 0.0)
             rot = ti.Matrix.identity(float, 3)
             if use_vehicle_camera != 0:
@@ -390,6 +399,17 @@ class World:
             else:
                 origin = vec3(poses[i_b, 0], poses[i_b, 1], poses[i_b, 2])
                 rot = quat_to_mat(vec4(poses[i_b, 3], poses[i_b, 4], poses[i_b, 5], poses[i_b, 6]))
+            self.camera_origin[i_b] = origin
+            self.camera_rot[i_b] = rot
+            # cull capsules entirely behind the camera (the feet, seen from the vehicle camera)
+            forward = vec3(rot[0, 0], rot[1, 0], rot[2, 0])
+            for c in range(self.num_capsules):
+                ahead_a = forward.dot(self.capsule_world[i_b, c, 0] - origin)
+                ahead_b = forward.dot(self.capsule_world[i_b, c, 1] - origin)
+                self.capsule_visible[i_b, c] = ti.max(ahead_a, ahead_b) > -self.capsule_r[c]
+        for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
+            origin = self.camera_origin[i_b]
+            rot = self.camera_rot[i_b]
             img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
             img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
             ray = rot @ vec3(1.0, -img_x, -img_y)
