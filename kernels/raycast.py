@@ -71,12 +71,15 @@ def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
 
 
 @ti.func
-def ray_halfspace(origin: vec3, direction: vec3, normal: vec3, offset):
-    """Boundary of the solid n . x <= offset, seen from the free side."""
-    denom = normal.dot(direction)
+def ray_room_exit(origin: vec3, direction: vec3, half_size, ceiling):
+    """Distance to the inside of the room box |x|, |y| <= half_size, 0 <= z <= ceiling (floor, four
+    walls and ceiling in one slab test), for an origin inside it."""
+    lo = vec3(-half_size, -half_size, 0.0)
+    hi = vec3(half_size, half_size, ceiling)
     t = NO_HIT
-    if denom < -1e-12:
-        root = (offset - normal.dot(origin)) / denom
-        if root > 0.0:
-            t = root
-    return t
+    for k in ti.static(range(3)):
+        if direction[k] > 1e-12:
+            t = ti.min(t, (hi[k] - origin[k]) / direction[k])
+        elif direction[k] < -1e-12:
+            t = ti.min(t, (lo[k] - origin[k]) / direction[k])
+    return ti.max(t, 0.0)

@@ -366,9 +366,9 @@ class World:
             pos_v = self.pos[i_b, VEHICLE]
             half_v = ti.Vector(self.p.cage_half)
             t = ti.min(t, raycast.ray_box(origin, direction, pos_v, self.rot[i_b, VEHICLE], half_v))
-        for k in range(NUM_PLANES):
-            plane = self.planes[k]
-            t = ti.min(t, raycast.ray_halfspace(origin, direction, plane.xyz, plane[3]))
+        t = ti.min(
+            t, raycast.ray_room_exit(origin, direction, self.p.room_half_size, self.p.ceiling)
+        )
         return t
 
     @ti.kernel

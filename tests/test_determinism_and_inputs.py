@@ -101,7 +101,7 @@ def test_bad_actions_raise_and_leave_state_untouched():
     inf = torch.zeros(4, 4)
     inf[0, 0] = float("inf")
     for action, message in zip(
-        [*bad, nan, inf], ["shape", "shape", "float", r"envs \[2\]", r"envs \[0\]"]
+        [*bad, nan, inf], ["shape", "shape", "float", r"envs \[2\]", r"envs \[0\]"], strict=True
     ):
         with pytest.raises(ValueError, match=message):
             env.step(action)

@@ -79,7 +79,7 @@ def test_time_limit_flags_and_next_step_reset(fresh):
         assert obs["is_last"].all() == (t == steps), t
     assert not obs["is_terminal"].any()  # a time limit is not a termination
     assert (obs["log/episode_step"] == steps).all()
-    after = fresh.step(torch.full((N, 4), float(0.9)))  # action ignored on the reset step
+    after = fresh.step(torch.full((N, 4), 0.9))  # action ignored on the reset step
     assert after["is_first"].all() and not after["is_last"].any()
     assert (after["reward"] == 0).all()
     assert (after["log/episode_step"] == 0).all()
