@@ -84,6 +84,9 @@ class Simulator:
         self._mu = torch.full((n,), 0.5, **opts)
         self._object_force = torch.zeros(n, 3, **opts)
         self._command = torch.zeros(n, 4, **opts)
+        self._no_camera_pose = torch.zeros(
+            n, 7, **opts
+        )  # placeholder when the vehicle camera is used
         self._mode = kworld.MODE_VELOCITY
         self._fresh = False
         self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
@@ -175,7 +178,7 @@ class Simulator:
             self.world.get_state(self._state, self._thrust, self._touch)
             self._fresh = True
 
-    def _as_tensor(self, name: str, value, width: int | None = None) -> torch.Tensor:
+    def _as_tensor(self, name: str, value) -> torch.Tensor:
         t = torch.as_tensor(value, dtype=self.dtype, device=self.device)
         if not torch.isfinite(t).all():
             raise ValueError(f"{name} contains non-finite values")
@@ -276,8 +279,7 @@ class Simulator:
         if out is None:
             out = torch.empty(self.num_envs, 1, h, w, device=self.device, dtype=self.dtype)
         if camera_pose is None:
-            poses = self._command  # unused by the kernel, any [N, >=7]-free tensor will do
-            self.world.render_depth(out.view(self.num_envs, h, w), poses, 1)
+            self.world.render_depth(out.view(self.num_envs, h, w), self._no_camera_pose, 1)
         else:
             poses = self._as_tensor("camera_pose", camera_pose)
             poses = poses.expand(self.num_envs, 7) if poses.shape == (7,) else poses

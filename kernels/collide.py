@@ -5,7 +5,7 @@ and penetration depths (positive when the shapes overlap, negative for a gap wit
 normal of each set points from the second shape to the first: an impulse `+lambda * n` acts on the
 first shape. Shapes: boxes (centre, rotation matrix whose columns are the box axes, half-extents),
 capsules (segment a-b and radius; a sphere is a capsule with a == b) and half-spaces (unit normal n,
-offset d: the solid is n . x <= d ... the free side is n . x >= d).
+offset d: the solid is n . x <= d, the free side n . x >= d).
 """
 
 import taichi as ti
