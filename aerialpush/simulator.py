@@ -84,9 +84,8 @@ class Simulator:
         self._mu = torch.full((n,), 0.5, **opts)
         self._object_force = torch.zeros(n, 3, **opts)
         self._command = torch.zeros(n, 4, **opts)
-        self._no_camera_pose = torch.zeros(
-            n, 7, **opts
-        )  # placeholder when the vehicle camera is used
+        self._no_camera_pose = torch.zeros(n, 7, **opts)  # unused with the vehicle camera
+        self._self_views: dict[tuple[int, int], torch.Tensor] = {}
         self._mode = kworld.MODE_VELOCITY
         self._fresh = False
         self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
@@ -267,6 +266,15 @@ class Simulator:
         self.step(n)
 
     # ------------------------------------------------------------------ camera
+    def _self_view(self, height: int, width: int) -> torch.Tensor:
+        """The vehicle camera's view of the vehicle's own parts, [H, W] distances, per resolution."""
+        key = (height, width)
+        if key not in self._self_views:
+            view = torch.empty(height, width, device=self.device, dtype=self.dtype)
+            self.world.render_self_view(view)
+            self._self_views[key] = view
+        return self._self_views[key]
+
     def render_depth(
         self, size: int | tuple[int, int] = 64, camera_pose=None, out=None
     ) -> torch.Tensor:
@@ -279,11 +287,15 @@ class Simulator:
         if out is None:
             out = torch.empty(self.num_envs, 1, h, w, device=self.device, dtype=self.dtype)
         if camera_pose is None:
-            self.world.render_depth(out.view(self.num_envs, h, w), self._no_camera_pose, 1)
+            self.world.render_depth(
+                out.view(self.num_envs, h, w), self._no_camera_pose, 1, self._self_view(h, w)
+            )
         else:
             poses = self._as_tensor("camera_pose", camera_pose)
             poses = poses.expand(self.num_envs, 7) if poses.shape == (7,) else poses
             if poses.shape != (self.num_envs, 7):
                 raise ValueError(f"camera_pose must have shape [{self.num_envs}, 7] or [7]")
-            self.world.render_depth(out.view(self.num_envs, h, w), poses.contiguous(), 0)
+            self.world.render_depth(
+                out.view(self.num_envs, h, w), poses.contiguous(), 0, self._self_view(h, w)
+            )
         return out

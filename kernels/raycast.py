@@ -46,6 +46,16 @@ def ray_sphere(origin: vec3, direction: vec3, centre: vec3, radius):
 
 
 @ti.func
+def ray_meets_sphere(origin: vec3, direction: vec3, centre: vec3, radius):
+    """Whether the ray passes through the ball at all (in front of or around the origin): a cheap
+    bound before an exact test."""
+    oc = origin - centre
+    b = oc.dot(direction)
+    disc = b * b - (oc.dot(oc) - radius * radius)
+    return disc >= 0.0 and -b + ti.sqrt(ti.max(disc, 0.0)) > 0.0
+
+
+@ti.func
 def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
     """Cylinder part by the quadratic in the plane normal to the axis, then both end spheres
     (a sphere when a == b)."""

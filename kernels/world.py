@@ -346,23 +346,24 @@ class World:
         return self.pos[i_b, VEHICLE] + rot_v @ ti.Vector(self.p.camera_position), rot_v @ pitch
 
     @ti.func
-    def _cast(self, i_b, origin: vec3, direction: vec3, include_cage):
-        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none).
-        Reads the rotations and capsule ends that `render_depth` caches per env."""
+    def _cast(self, i_b, origin: vec3, direction: vec3, include_vehicle):
+        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none), the
+        vehicle's own shapes only if include_vehicle. Reads the rotations, capsule ends and
+        culling flags that `render_depth` caches per env."""
         eye = ti.Matrix.identity(float, 3)
         table_c = ti.Vector(self.table_centre)
         t = raycast.ray_box(origin, direction, table_c, eye, ti.Vector(self.p.table_half))
         pos_o = self.pos[i_b, OBJECT]
         half_o = ti.Vector(self.p.object_half)
-        t = ti.min(t, raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o))
-        for c in range(self.num_capsules):
-            if self.capsule_visible[i_b, c] != 0:
-                cap_a = self.capsule_world[i_b, c, 0]
-                cap_b = self.capsule_world[i_b, c, 1]
-                t = ti.min(
-                    t, raycast.ray_capsule(origin, direction, cap_a, cap_b, self.capsule_r[c])
-                )
-        if include_cage != 0:
+        if raycast.ray_meets_sphere(origin, direction, pos_o, half_o.norm()):
+            t = ti.min(t, raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o))
+        if include_vehicle != 0:
+            for c in range(self.num_capsules):
+                if self.capsule_visible[i_b, c] != 0:
+                    cap_a = self.capsule_world[i_b, c, 0]
+                    cap_b = self.capsule_world[i_b, c, 1]
+                    radius = self.capsule_r[c]
+                    t = ti.min(t, raycast.ray_capsule(origin, direction, cap_a, cap_b, radius))
             pos_v = self.pos[i_b, VEHICLE]
             half_v = ti.Vector(self.p.cage_half)
             t = ti.min(t, raycast.ray_box(origin, direction, pos_v, self.rot[i_b, VEHICLE], half_v))
@@ -371,19 +372,57 @@ class World:
         )
         return t
 
+    @ti.func
+    def _pixel_ray(self, iy, ix, height, width, rot: mat3):
+        """Unit ray direction (W) of pixel (iy, ix) and its length before normalising, whose
+        inverse converts a distance along the ray into z-depth."""
+        tan_x = ti.tan(0.5 * self.p.camera_hfov)
+        tan_y = tan_x * height / width
+        img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
+        img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
+        ray = rot @ vec3(1.0, -img_x, -img_y)
+        length = ray.norm()
+        return ray / length, length
+
+    @ti.kernel
+    def render_self_view(self, out: ti.types.ndarray()):
+        """Distance (m, along each pixel's ray) from the vehicle camera to the vehicle's own arm and
+        feet, out [H, W] (NO_HIT where none). They are fixed in the camera's frame, so this image is
+        computed once per resolution and reused by `render_depth`."""
+        height = out.shape[0]
+        width = out.shape[1]
+        cp = ti.cos(self.p.camera_pitch_down)
+        sp = ti.sin(self.p.camera_pitch_down)
+        cam_rot = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
+        cam_pos = ti.Vector(self.p.camera_position)
+        for iy, ix in ti.ndrange(height, width):
+            direction, _ = self._pixel_ray(iy, ix, height, width, cam_rot)
+            t = raycast.NO_HIT
+            for c in range(self.num_capsules):
+                cap_a = self.capsule_a[c]
+                cap_b = self.capsule_b[c]
+                t = ti.min(
+                    t, raycast.ray_capsule(cam_pos, direction, cap_a, cap_b, self.capsule_r[c])
+                )
+            out[iy, ix] = t
+
     @ti.kernel
     def render_depth(
-        self, out: ti.types.ndarray(), poses: ti.types.ndarray(), use_vehicle_camera: ti.i32
+        self,
+        out: ti.types.ndarray(),
+        poses: ti.types.ndarray(),
+        use_vehicle_camera: ti.i32,
+        self_view: ti.types.ndarray(),
     ):
         """Normalised z-depth out [N, H, W] in [0, 1] (z / far; 0 nearer than `near`, 1 beyond far).
 
-        use_vehicle_camera != 0: the vehicle camera (its cage not drawn). Otherwise poses [N, 7]
-        (position, quaternion w x y z) of cameras looking along their +x with +z up, cage drawn.
+        use_vehicle_camera != 0: the vehicle camera, its arm and feet taken from self_view [H, W]
+        (see render_self_view; the cage holds the camera and is not drawn). Otherwise poses [N, 7]
+        (position, quaternion w x y z) of cameras looking along their +x with +z up, whole vehicle
+        drawn.
         """
         height = out.shape[1]
         width = out.shape[2]
-        tan_x = ti.tan(0.5 * self.p.camera_hfov)
-        tan_y = tan_x * height / width
         # per env: body rotations, capsule ends and the camera pose, once (not once per pixel)
         for i_b in range(self.num_envs):
             for k in ti.static(range(2)):
@@ -408,13 +447,10 @@ class World:
                 ahead_b = forward.dot(self.capsule_world[i_b, c, 1] - origin)
                 self.capsule_visible[i_b, c] = ti.max(ahead_a, ahead_b) > -self.capsule_r[c]
         for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
-            origin = self.camera_origin[i_b]
-            rot = self.camera_rot[i_b]
-            img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
-            img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
-            ray = rot @ vec3(1.0, -img_x, -img_y)
-            length = ray.norm()
-            t = self._cast(i_b, origin, ray / length, 1 - use_vehicle_camera)
+            direction, length = self._pixel_ray(iy, ix, height, width, self.camera_rot[i_b])
+            t = self._cast(i_b, self.camera_origin[i_b], direction, 1 - use_vehicle_camera)
+            if use_vehicle_camera != 0:
+                t = ti.min(t, self_view[iy, ix])
             z = t / length
             value = ti.min(z / self.p.camera_far, 1.0)
             if z < self.p.camera_near:

@@ -168,3 +168,43 @@ def test_vehicle_camera_sees_floor_at_analytic_depth(sim):
         y_img = (2 * (row + 0.5) / 64 - 1) * tan_y
         z_depth = 1.5 / (math.sin(pitch) + y_img * math.cos(pitch))
         assert depth[row, 24].item() == pytest.approx(z_depth, abs=0.01)
+
+
+def test_vehicle_camera_matches_the_same_pose_given_explicitly(sim):
+    """The vehicle camera reuses a cached image of the arm and feet; the general path casts them."""
+    yaw, tilt = 0.7, 0.15
+    q_yaw = torch.tensor([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    q_tilt = torch.tensor([math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0])
+    q_v = _quat_mul(q_yaw, q_tilt)
+    sim.set_state(vehicle_pos=torch.tensor([-0.8, -0.3, 0.95]), vehicle_quat=q_v)
+    pitch = sim.params.camera_pitch_down
+    q_cam = _quat_mul(q_v, torch.tensor([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]))
+    s = sim.state()
+    w, x, y, z = s.vehicle_quat[0].double().tolist()
+    rot = torch.tensor(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ],
+        dtype=torch.float64,
+    )
+    cam_pos = s.vehicle_pos[0].double() + rot @ torch.tensor(sim.params.camera_position).double()
+    pose = torch.cat([cam_pos.float(), q_cam])
+    own = sim.render_depth(48)[0, 0]
+    given = sim.render_depth(48, camera_pose=pose)[0, 0]
+    assert (own < 0.2).any()  # the arm is in view
+    assert (own - given).abs().max().item() < 1e-3
+
+
+def _quat_mul(a, b):
+    aw, ax, ay, az = a.tolist()
+    bw, bx, by, bz = b.tolist()
+    return torch.tensor(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
