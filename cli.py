@@ -1,14 +1,22 @@
-"""The `aerialpush` command line (Typer)."""
+"""The `aerialpush` command line (Typer). Commands parse options, build a config, call aerialpush."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
 
 app = typer.Typer(
-    help="Aerial non-prehensile pushing: simulate, train, evaluate, render.", no_args_is_help=True
+    help="Aerial non-prehensile pushing: simulate, train, evaluate, render.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
 )
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
 
 
 @app.callback()
@@ -22,16 +30,74 @@ def demo(
     seconds: float = typer.Option(20.0, help="simulated seconds"),
     out: Path = typer.Option(Path("demo_depth.mp4"), help="MP4 of the vehicle cameras' depth"),
 ) -> None:
-    """Scripted push toward the first goal; prints progress per friction and writes a depth video."""
+    """Scripted straight push toward the first goal; prints progress per friction, writes a depth video."""
     if envs < 1:
-        raise typer.BadParameter(f"envs must be >= 1, got {envs}", param_hint="--envs")
+        _fail(f"--envs must be >= 1, got {envs}")
     if not seconds > 0:
-        raise typer.BadParameter(f"seconds must be > 0, got {seconds}", param_hint="--seconds")
-    if not out.parent.exists():
-        raise typer.BadParameter(f"directory {out.parent} does not exist", param_hint="--out")
+        _fail(f"--seconds must be > 0, got {seconds}")
+    if not out.parent.is_dir():
+        _fail(f"--out: directory {out.parent} does not exist")
     from aerialpush.demo import run_demo
 
     run_demo(envs, seconds, out)
+
+
+@app.command("eval")
+def eval_command(
+    policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),
+    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
+    friction: str = typer.Option("0.2,0.3,0.4,0.5,0.6", help="comma-separated object-table mu"),
+    envs: int = typer.Option(100, help="envs per friction value"),
+    seconds: float = typer.Option(100.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="evaluation seed (distinct from training seeds)"),
+    out: Path = typer.Option(None, help="write the results as JSON to this file"),
+) -> None:
+    """Goals completed per episode, per task and friction (SPEC 9); prints a table, writes JSON."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from aerialpush.evaluate import (
+        EvalConfig,
+        check_writable,
+        evaluate,
+        parse_frictions,
+        results_table_rows,
+    )
+    from aerialpush.policies import BUILTIN_POLICIES, builtin_policy
+
+    try:
+        if policy not in BUILTIN_POLICIES:
+            raise ValueError(
+                f"unknown policy {policy!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
+            )
+        config = EvalConfig(
+            policy=policy,
+            tasks=tuple(task) if task else ("alternating", "random"),
+            frictions=parse_frictions(friction),
+            envs=envs,
+            seconds=seconds,
+            seed=seed,
+        )
+        if out is not None:
+            check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    result = evaluate(
+        config, lambda env: builtin_policy(policy, env, seed), show_progress=sys.stderr.isatty()
+    )
+    table = Table(
+        title=f"goals per {seconds:g} s episode, policy {policy}, {envs} envs per friction"
+    )
+    for col in ("task", "friction", "mean", "std"):
+        table.add_column(col, justify="right")
+    for row in results_table_rows(result["results"]):
+        table.add_row(*row)
+    Console().print(table)
+    if out is not None:
+        from aerialpush.evaluate import write_json_atomic
+
+        write_json_atomic(out, result)
+        typer.echo(f"results: {out}")
 
 
 def main() -> None:

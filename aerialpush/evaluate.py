@@ -1,0 +1,176 @@
+"""The paper's evaluation protocol (SPEC 9): goals completed per 100 s episode, per task and friction.
+
+All frictions of a task run in one batched env (N = envs x frictions) in evaluation mode; each env
+plays exactly one episode (a terminated env's count stops at its termination).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from aerialpush.config import TASKS, EnvConfig, SimConfig
+from aerialpush.env import PushEnv
+from aerialpush.policies import Policy
+
+DEFAULT_FRICTIONS = (0.2, 0.3, 0.4, 0.5, 0.6)
+DEFAULT_EVAL_SEED = 12345  # distinct from the training seeds (0, 1, ...)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """What to evaluate: tasks, friction values, envs per friction, episode length, seed."""
+
+    policy: str = "scripted"
+    tasks: tuple[str, ...] = TASKS
+    frictions: tuple[float, ...] = DEFAULT_FRICTIONS
+    envs: int = 100  # per friction
+    seconds: float = 100.0  # s, episode length
+    seed: int = DEFAULT_EVAL_SEED
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self):
+        if self.envs < 1:
+            raise ValueError(f"envs must be >= 1, got {self.envs}")
+        if not self.tasks:
+            raise ValueError("at least one task is needed")
+        for task in self.tasks:
+            if task not in TASKS:
+                raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+        if not self.frictions:
+            raise ValueError("at least one friction value is needed")
+        for mu in self.frictions:
+            if not (isinstance(mu, (int, float)) and 0.0 <= mu <= 2.0):
+                raise ValueError(f"friction {mu!r} is outside [0, 2]")
+        if not (math.isfinite(self.seconds) and self.seconds >= 0.1):
+            raise ValueError(f"seconds must be at least one step (0.1 s), got {self.seconds}")
+
+
+def evaluate_task(
+    task: str,
+    config: EvalConfig,
+    make_policy: Callable[[PushEnv], Policy],
+    progress: Progress | None = None,
+) -> list[dict]:
+    """Run one task at every friction; returns one result row per friction."""
+    frictions = config.frictions
+    mu = tuple(float(m) for m in frictions for _ in range(config.envs))
+    env_config = EnvConfig(
+        num_envs=len(mu),
+        task=task,
+        friction=mu,
+        depth=False,
+        eval_mode=True,
+        seed=config.seed,
+        episode_seconds=config.seconds,
+        sim=config.sim,
+    )
+    env = PushEnv(env_config)
+    policy = make_policy(env)
+    if policy.needs_depth:  # the policy decides whether it needs depth images
+        env = PushEnv(env_config.replace(depth=True))
+        policy = make_policy(env)
+    steps = env.config.episode_steps
+    bar = progress.add_task(f"{task}", total=steps) if progress is not None else None
+    obs = env.reset()
+    goals = torch.zeros(env.num_envs, dtype=torch.long)
+    finished = torch.zeros(env.num_envs, dtype=torch.bool)
+    for _ in range(steps):
+        policy.reset(obs["is_first"])
+        obs = env.step(policy.act(obs, env))
+        goals = torch.where(finished, goals, obs["log/goals_completed"].long())
+        finished |= obs["is_last"]
+        if progress is not None:
+            progress.advance(bar)
+    per_friction = goals.view(len(frictions), config.envs)
+    rows = []
+    for k, m in enumerate(frictions):
+        values = per_friction[k].double()
+        rows.append(
+            {
+                "task": task,
+                "friction": float(m),
+                "envs": config.envs,
+                "completions_mean": values.mean().item(),
+                "completions_std": values.std(unbiased=False).item(),
+                "completions": per_friction[k].tolist(),
+            }
+        )
+    return rows
+
+
+def evaluate(
+    config: EvalConfig, make_policy: Callable[[PushEnv], Policy], show_progress: bool = True
+) -> dict:
+    """All tasks of `config`: {"results": [...], "config": {...}} (the `aerialpush eval` JSON)."""
+    rows: list[dict] = []
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, transient=True, disable=not show_progress) as progress:
+        for task in config.tasks:
+            rows += evaluate_task(task, config, make_policy, progress)
+    return {"results": rows, "config": asdict(config)}
+
+
+def check_writable(path: Path) -> None:
+    """Raise ValueError naming the problem if `path` cannot be written (checked before a run)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ValueError(f"directory {parent} is not writable")
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory")
+
+
+def write_json_atomic(path: Path, payload: dict) -> None:
+    """Write JSON through a temporary file and a rename: a reader never sees half a file."""
+    fd, tmp = tempfile.mkstemp(
+        dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp"
+    )
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f, indent=2)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def parse_frictions(text: str) -> tuple[float, ...]:
+    """'0.2,0.3' -> (0.2, 0.3); raises ValueError naming a bad item."""
+    values = []
+    for item in text.split(","):
+        item = item.strip()
+        try:
+            value = float(item)
+        except ValueError:
+            raise ValueError(f"friction {item!r} is not a number") from None
+        if not (0.0 <= value <= 2.0):
+            raise ValueError(f"friction {value} is outside [0, 2]")
+        values.append(value)
+    return tuple(values)
+
+
+def results_table_rows(results: Sequence[dict]) -> list[tuple[str, str, str, str]]:
+    return [
+        (
+            r["task"],
+            f"{r['friction']:.2f}",
+            f"{r['completions_mean']:.2f}",
+            f"{r['completions_std']:.2f}",
+        )
+        for r in results
+    ]

@@ -1,0 +1,80 @@
+"""Built-in policies for evaluation and rendering: `scripted`, `random`, `zero`.
+
+A policy maps the env's observation (and, for the privileged scripted controller, the env itself)
+to actions [N, 4] in [-1, 1]; `reset(mask)` is called with `is_first` every step.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import torch
+
+from aerialpush.env import PushEnv
+from aerialpush.scripted import ScriptedPusher
+
+BUILTIN_POLICIES = ("scripted", "random", "zero")
+
+
+class Policy(Protocol):
+    needs_depth: bool
+
+    def reset(self, mask: torch.Tensor) -> None: ...
+
+    def act(self, obs: dict[str, torch.Tensor], env: PushEnv) -> torch.Tensor: ...
+
+
+class ScriptedPolicy:
+    """The privileged scripted pusher (aerialpush.scripted)."""
+
+    needs_depth = False
+
+    def __init__(self, env: PushEnv):
+        self.pusher = ScriptedPusher.for_env(env)
+
+    def reset(self, mask: torch.Tensor) -> None:
+        self.pusher.reset(mask)
+
+    def act(self, obs, env: PushEnv) -> torch.Tensor:
+        return self.pusher.act(env.sim.raw_state(), env.goal_xy)
+
+
+class RandomPolicy:
+    """Uniform actions in [-1, 1]^4 from a seeded generator."""
+
+    needs_depth = False
+
+    def __init__(self, env: PushEnv, seed: int = 0):
+        self.num_envs = env.num_envs
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def reset(self, mask: torch.Tensor) -> None:
+        pass
+
+    def act(self, obs, env: PushEnv) -> torch.Tensor:
+        return torch.rand(self.num_envs, 4, generator=self.generator) * 2 - 1
+
+
+class ZeroPolicy:
+    """Action 0: half speed straight ahead (the paper's mapping), no climb, no yaw."""
+
+    needs_depth = False
+
+    def __init__(self, env: PushEnv):
+        self.num_envs = env.num_envs
+
+    def reset(self, mask: torch.Tensor) -> None:
+        pass
+
+    def act(self, obs, env: PushEnv) -> torch.Tensor:
+        return torch.zeros(self.num_envs, 4)
+
+
+def builtin_policy(name: str, env: PushEnv, seed: int = 0) -> Policy:
+    if name == "scripted":
+        return ScriptedPolicy(env)
+    if name == "random":
+        return RandomPolicy(env, seed)
+    if name == "zero":
+        return ZeroPolicy(env)
+    raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}")
