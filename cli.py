@@ -100,6 +100,64 @@ def eval_command(
         typer.echo(f"results: {out}")
 
 
+@app.command()
+def sweep(
+    friction: str = typer.Option("0.2:0.6:0.1", help="lo:hi:step (inclusive) or a comma list"),
+    policy: list[str] = typer.Option(None, help="built-in policy (repeatable; default scripted)"),
+    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
+    envs: int = typer.Option(100, help="envs per friction value"),
+    seconds: float = typer.Option(100.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="evaluation seed"),
+    out: Path = typer.Option(Path("sweep"), help="output directory (created if missing)"),
+) -> None:
+    """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
+    from aerialpush.evaluate import EvalConfig, evaluate
+    from aerialpush.policies import BUILTIN_POLICIES, builtin_policy
+    from aerialpush.sweep import parse_friction_spec, write_sweep
+
+    policies = list(policy) if policy else ["scripted"]
+    try:
+        for name in policies:
+            if name not in BUILTIN_POLICIES:
+                raise ValueError(
+                    f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
+                )
+        frictions = parse_friction_spec(friction)
+        configs = {
+            name: EvalConfig(
+                policy=name,
+                tasks=tuple(task) if task else ("alternating", "random"),
+                frictions=frictions,
+                envs=envs,
+                seconds=seconds,
+                seed=seed,
+            )
+            for name in policies
+        }
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} exists and is not a directory")
+        if not out.parent.is_dir():
+            raise ValueError(f"directory {out.parent} does not exist")
+    except ValueError as e:
+        _fail(str(e))
+    cells = []
+    for name, config in configs.items():
+        result = evaluate(
+            config,
+            lambda env, name=name: builtin_policy(name, env, seed),
+            show_progress=sys.stderr.isatty(),
+        )
+        cells += [{"policy": name, **row} for row in result["results"]]
+    out.mkdir(exist_ok=True)
+    common = {k: v for k, v in result["config"].items() if k != "policy"}
+    paths = write_sweep(out, cells, {**common, "policies": policies})
+    for row in cells:
+        typer.echo(
+            f"{row['policy']:>9} {row['task']:>11} mu={row['friction']:.2f} goals {row['completions_mean']:.2f} +- {row['completions_std']:.2f}"
+        )
+    typer.echo("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
 def main() -> None:
     app()
 

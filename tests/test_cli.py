@@ -94,3 +94,42 @@ def test_eval_rejects_bad_input_in_one_line(args, message):
     assert message in result.output
     assert "Traceback" not in result.output
     assert len([line for line in result.output.splitlines() if line.startswith("error:")]) == 1
+
+
+def test_sweep_writes_csv_json_and_png(tmp_path):
+    out = tmp_path / "sweep"
+    args = ["sweep", "--friction", "0.2:0.4:0.2", "--policy", "zero", "--policy", "random"]
+    result = runner.invoke(app, [*args, "--envs", "2", "--seconds", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    lines = (out / "sweep.csv").read_text().splitlines()
+    assert lines[0] == "policy,task,friction,envs,completions_mean,completions_std"
+    assert len(lines) == 1 + 2 * 2 * 2  # policies x tasks x frictions
+    cells = json.loads((out / "sweep.json").read_text())["results"]
+    assert {(c["policy"], c["task"], c["friction"]) for c in cells} == {
+        (p, t, f) for p in ("zero", "random") for t in ("alternating", "random") for f in (0.2, 0.4)
+    }
+    image = cv2.imread(str(out / "sweep.png"))
+    assert image is not None and image.shape[1] > image.shape[0] > 200  # two panels side by side
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("0.6:0.2:0.1", "reversed"),
+        ("0.2:0.6:0", "positive step"),
+        ("0.2:x:0.1", "not a number"),
+        ("0.2:0.6", "lo:hi:step"),
+        ("0.2:2.6:1.2", "outside [0, 2]"),
+    ],
+)
+def test_sweep_rejects_bad_ranges(spec, message, tmp_path):
+    result = runner.invoke(app, ["sweep", "--friction", spec, "--out", str(tmp_path / "s")])
+    assert result.exit_code == 2 and message in result.output
+    assert not (tmp_path / "s").exists()  # nothing half-written
+
+
+def test_friction_range_is_inclusive():
+    from aerialpush.sweep import parse_friction_spec
+
+    assert parse_friction_spec("0.2:0.6:0.1") == (0.2, 0.3, 0.4, 0.5, 0.6)
+    assert parse_friction_spec("0.3") == (0.3,)

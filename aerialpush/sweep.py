@@ -1,0 +1,105 @@
+"""Friction sweeps: every (policy, task, friction) cell as CSV and JSON, and the paper's figure as a
+PNG (mean goals per episode vs friction with +-1 std error bars, one series per policy, one panel
+per task)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from aerialpush.evaluate import parse_frictions  # noqa: E402
+
+
+def parse_friction_spec(text: str) -> tuple[float, ...]:
+    """'lo:hi:step' (inclusive of hi) or a comma list; raises ValueError naming the problem."""
+    if ":" not in text:
+        return parse_frictions(text)
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise ValueError(f"friction range {text!r} must be lo:hi:step")
+    try:
+        lo, hi, step = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"friction range {text!r} has a part that is not a number") from None
+    if not step > 0:
+        raise ValueError(f"friction range {text!r} needs a positive step")
+    if hi < lo:
+        raise ValueError(f"friction range {text!r} is reversed (hi < lo)")
+    count = math.floor((hi - lo) / step + 1e-6) + 1
+    values = tuple(round(lo + k * step, 10) for k in range(count))
+    return parse_frictions(",".join(str(v) for v in values))
+
+
+def write_sweep(out_dir: Path, cells: list[dict], config: dict) -> dict[str, Path]:
+    """cells: rows of `evaluate` with a "policy" key. Writes sweep.csv, sweep.json, sweep.png."""
+    paths = {
+        "csv": out_dir / "sweep.csv",
+        "json": out_dir / "sweep.json",
+        "png": out_dir / "sweep.png",
+    }
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(["policy", "task", "friction", "envs", "completions_mean", "completions_std"])
+    for c in cells:
+        writer.writerow(
+            [
+                c["policy"],
+                c["task"],
+                c["friction"],
+                c["envs"],
+                c["completions_mean"],
+                c["completions_std"],
+            ]
+        )
+    _write_atomic(paths["csv"], buffer.getvalue().encode())
+    _write_atomic(
+        paths["json"], json.dumps({"results": cells, "config": config}, indent=2).encode()
+    )
+    _write_atomic(paths["png"], _figure_png(cells, config.get("seconds", 100.0)))
+    return paths
+
+
+def _figure_png(cells: list[dict], seconds: float) -> bytes:
+    tasks = list(dict.fromkeys(c["task"] for c in cells))
+    policies = list(dict.fromkeys(c["policy"] for c in cells))
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.0 * len(tasks), 3.8), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        for k, policy in enumerate(policies):
+            rows = sorted(
+                (c for c in cells if c["task"] == task and c["policy"] == policy),
+                key=lambda c: c["friction"],
+            )
+            x = [c["friction"] + 0.004 * (k - (len(policies) - 1) / 2) for c in rows]
+            ax.errorbar(
+                x,
+                [c["completions_mean"] for c in rows],
+                yerr=[c["completions_std"] for c in rows],
+                marker="o",
+                capsize=3,
+                label=policy,
+            )
+        ax.set_title(f"{task} goals")
+        ax.set_xlabel("object-table friction mu")
+        ax.set_ylabel(f"goals completed per {seconds:g} s episode")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
