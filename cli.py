@@ -158,6 +158,51 @@ def sweep(
     typer.echo("wrote " + ", ".join(str(p) for p in paths.values()))
 
 
+@app.command()
+def render(
+    policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),
+    task: str = typer.Option("alternating", help="alternating | random"),
+    friction: float = typer.Option(0.4, help="object-table mu, in [0, 2]"),
+    seconds: float = typer.Option(30.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="seed (random goals, random policy)"),
+    out: Path = typer.Option(Path("episode.mp4"), help="output MP4 file"),
+    width: int = typer.Option(640, help="frame width (px), at least 640"),
+    height: int = typer.Option(360, help="frame height (px), at least 360"),
+) -> None:
+    """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
+    from aerialpush.config import TASKS
+    from aerialpush.evaluate import check_writable
+    from aerialpush.policies import BUILTIN_POLICIES
+
+    try:
+        if policy not in BUILTIN_POLICIES:
+            raise ValueError(
+                f"unknown policy {policy!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
+            )
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+        if not 0.0 <= friction <= 2.0:
+            raise ValueError(f"friction {friction} is outside [0, 2]")
+        if not seconds >= 0.1:
+            raise ValueError(f"seconds must be at least one step (0.1 s), got {seconds}")
+        if width < 640 or height < 360:
+            raise ValueError(f"frames must be at least 640x360, got {width}x{height}")
+        if out.suffix.lower() != ".mp4":
+            raise ValueError(f"--out must be an .mp4 file, got {out}")
+        check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    from aerialpush.video import ViewConfig, render_episode
+
+    view = ViewConfig(width=width, height=height)
+    info = render_episode(
+        out, policy, task, friction, seconds, seed, view, show_progress=sys.stderr.isatty()
+    )
+    typer.echo(
+        f"wrote {out}: {info['frames']} frames, {info['goals']} goals, return {info['return']:.0f}"
+    )
+
+
 def main() -> None:
     app()
 

@@ -34,6 +34,13 @@ BOX_CAGE = 2
 ROOM = 3
 NUM_PLANES = 6
 
+# what a camera ray hit (render_shaded colours by it)
+HIT_ROOM = 0
+HIT_TABLE = 1
+HIT_OBJECT = 2
+HIT_CAGE = 3
+HIT_CAPSULE = 4  # + capsule index: 4 arm, 5.. feet
+
 MODE_ACTION = 0  # command = paper action in [-1, 1]^4
 MODE_VELOCITY = 1  # command = (v_x, v_y, v_z) in the yaw frame (m/s), yaw rate (rad/s)
 MODE_THRUST = 2  # command = rotor thrusts (N)
@@ -347,42 +354,73 @@ class World:
 
     @ti.func
     def _cast(self, i_b, origin: vec3, direction: vec3, include_vehicle):
-        """Distance along a unit ray to the nearest surface of env i_b (NO_HIT if none), the
+        """Distance along a unit ray to the nearest surface of env i_b and what it is (HIT_*), the
         vehicle's own shapes only if include_vehicle. Reads the rotations, capsule ends and
-        culling flags that `render_depth` caches per env."""
+        culling flags that `render_depth` / `render_shaded` cache per env."""
         eye = ti.Matrix.identity(float, 3)
         table_c = ti.Vector(self.table_centre)
-        t = raycast.ray_box(origin, direction, table_c, eye, ti.Vector(self.p.table_half))
+        t = raycast.ray_room_exit(origin, direction, self.p.room_half_size, self.p.ceiling)
+        hit = HIT_ROOM
+        t_table = raycast.ray_box(origin, direction, table_c, eye, ti.Vector(self.p.table_half))
+        if t_table < t:
+            t, hit = t_table, HIT_TABLE
         pos_o = self.pos[i_b, OBJECT]
         half_o = ti.Vector(self.p.object_half)
         if raycast.ray_meets_sphere(origin, direction, pos_o, half_o.norm()):
-            t = ti.min(t, raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o))
+            t_obj = raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o)
+            if t_obj < t:
+                t, hit = t_obj, HIT_OBJECT
         if include_vehicle != 0:
             for c in range(self.num_capsules):
                 if self.capsule_visible[i_b, c] != 0:
                     cap_a = self.capsule_world[i_b, c, 0]
                     cap_b = self.capsule_world[i_b, c, 1]
                     radius = self.capsule_r[c]
-                    t = ti.min(t, raycast.ray_capsule(origin, direction, cap_a, cap_b, radius))
+                    t_cap = raycast.ray_capsule(origin, direction, cap_a, cap_b, radius)
+                    if t_cap < t:
+                        t, hit = t_cap, HIT_CAPSULE + c
             pos_v = self.pos[i_b, VEHICLE]
             half_v = ti.Vector(self.p.cage_half)
-            t = ti.min(t, raycast.ray_box(origin, direction, pos_v, self.rot[i_b, VEHICLE], half_v))
-        t = ti.min(
-            t, raycast.ray_room_exit(origin, direction, self.p.room_half_size, self.p.ceiling)
-        )
-        return t
+            t_cage = raycast.ray_box(origin, direction, pos_v, self.rot[i_b, VEHICLE], half_v)
+            if t_cage < t:
+                t, hit = t_cage, HIT_CAGE
+        return t, hit
 
     @ti.func
-    def _pixel_ray(self, iy, ix, height, width, rot: mat3):
-        """Unit ray direction (W) of pixel (iy, ix) and its length before normalising, whose
-        inverse converts a distance along the ray into z-depth."""
-        tan_x = ti.tan(0.5 * self.p.camera_hfov)
+    def _pixel_ray(self, iy, ix, height, width, rot: mat3, tan_x):
+        """Unit ray direction (W) of pixel (iy, ix) for a camera with tan(hfov / 2) = tan_x, and its
+        length before normalising, whose inverse converts a distance along the ray into z-depth."""
         tan_y = tan_x * height / width
         img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
         img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
         ray = rot @ vec3(1.0, -img_x, -img_y)
         length = ray.norm()
         return ray / length, length
+
+    @ti.func
+    def _cache_camera(self, i_b, poses: ti.template(), use_vehicle_camera):
+        """Per env, once per image (not per pixel): rotations, capsule ends, camera pose, culling."""
+        for k in ti.static(range(2)):
+            self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
+        for c in range(self.num_capsules):
+            cap_a, cap_b, _ = self._capsule(i_b, c)
+            self.capsule_world[i_b, c, 0] = cap_a
+            self.capsule_world[i_b, c, 1] = cap_b
+        origin = vec3(0.0, 0.0, 0.0)
+        rot = ti.Matrix.identity(float, 3)
+        if use_vehicle_camera != 0:
+            origin, rot = self._vehicle_camera(i_b)
+        else:
+            origin = vec3(poses[i_b, 0], poses[i_b, 1], poses[i_b, 2])
+            rot = quat_to_mat(vec4(poses[i_b, 3], poses[i_b, 4], poses[i_b, 5], poses[i_b, 6]))
+        self.camera_origin[i_b] = origin
+        self.camera_rot[i_b] = rot
+        # cull capsules entirely behind the camera (the feet, seen from the vehicle camera)
+        forward = vec3(rot[0, 0], rot[1, 0], rot[2, 0])
+        for c in range(self.num_capsules):
+            ahead_a = forward.dot(self.capsule_world[i_b, c, 0] - origin)
+            ahead_b = forward.dot(self.capsule_world[i_b, c, 1] - origin)
+            self.capsule_visible[i_b, c] = ti.max(ahead_a, ahead_b) > -self.capsule_r[c]
 
     @ti.kernel
     def render_self_view(self, out: ti.types.ndarray()):
@@ -396,7 +434,9 @@ class World:
         cam_rot = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
         cam_pos = ti.Vector(self.p.camera_position)
         for iy, ix in ti.ndrange(height, width):
-            direction, _ = self._pixel_ray(iy, ix, height, width, cam_rot)
+            direction, _ = self._pixel_ray(
+                iy, ix, height, width, cam_rot, ti.tan(0.5 * self.p.camera_hfov)
+            )
             t = raycast.NO_HIT
             for c in range(self.num_capsules):
                 cap_a = self.capsule_a[c]
@@ -423,32 +463,12 @@ class World:
         """
         height = out.shape[1]
         width = out.shape[2]
-        # per env: body rotations, capsule ends and the camera pose, once (not once per pixel)
         for i_b in range(self.num_envs):
-            for k in ti.static(range(2)):
-                self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
-            for c in range(self.num_capsules):
-                cap_a, cap_b, _ = self._capsule(i_b, c)
-                self.capsule_world[i_b, c, 0] = cap_a
-                self.capsule_world[i_b, c, 1] = cap_b
-            origin = vec3(0.0, 0.0, 0.0)
-            rot = ti.Matrix.identity(float, 3)
-            if use_vehicle_camera != 0:
-                origin, rot = self._vehicle_camera(i_b)
-            else:
-                origin = vec3(poses[i_b, 0], poses[i_b, 1], poses[i_b, 2])
-                rot = quat_to_mat(vec4(poses[i_b, 3], poses[i_b, 4], poses[i_b, 5], poses[i_b, 6]))
-            self.camera_origin[i_b] = origin
-            self.camera_rot[i_b] = rot
-            # cull capsules entirely behind the camera (the feet, seen from the vehicle camera)
-            forward = vec3(rot[0, 0], rot[1, 0], rot[2, 0])
-            for c in range(self.num_capsules):
-                ahead_a = forward.dot(self.capsule_world[i_b, c, 0] - origin)
-                ahead_b = forward.dot(self.capsule_world[i_b, c, 1] - origin)
-                self.capsule_visible[i_b, c] = ti.max(ahead_a, ahead_b) > -self.capsule_r[c]
+            self._cache_camera(i_b, poses, use_vehicle_camera)
         for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
-            direction, length = self._pixel_ray(iy, ix, height, width, self.camera_rot[i_b])
-            t = self._cast(i_b, self.camera_origin[i_b], direction, 1 - use_vehicle_camera)
+            tan_x = ti.tan(0.5 * self.p.camera_hfov)
+            direction, length = self._pixel_ray(iy, ix, height, width, self.camera_rot[i_b], tan_x)
+            t, _ = self._cast(i_b, self.camera_origin[i_b], direction, 1 - use_vehicle_camera)
             if use_vehicle_camera != 0:
                 t = ti.min(t, self_view[iy, ix])
             z = t / length

@@ -133,3 +133,43 @@ def test_friction_range_is_inclusive():
 
     assert parse_friction_spec("0.2:0.6:0.1") == (0.2, 0.3, 0.4, 0.5, 0.6)
     assert parse_friction_spec("0.3") == (0.3,)
+
+
+def test_render_writes_a_video_that_reads_back(tmp_path):
+    out = tmp_path / "episode.mp4"
+    result = runner.invoke(
+        app, ["render", "--seconds", "1.5", "--friction", "0.3", "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    video = cv2.VideoCapture(str(out))
+    assert (
+        video.get(cv2.CAP_PROP_FRAME_WIDTH) == 640 and video.get(cv2.CAP_PROP_FRAME_HEIGHT) == 360
+    )
+    assert video.get(cv2.CAP_PROP_FPS) == pytest.approx(10.0)
+    frames = []
+    while True:
+        ok, frame = video.read()
+        if not ok:
+            break
+        frames.append(frame)
+    assert len(frames) == 15  # 10 frames per simulated second
+    last = frames[-1]
+    assert last.std() > 10  # a shaded scene, not a blank frame
+    assert (last[8:136, -136:-8] != last[8:136, -136:-8].mean()).any()  # depth inset present
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--policy", "magic"], "unknown policy"),
+        (["--task", "circle"], "unknown task"),
+        (["--friction", "3"], "outside [0, 2]"),
+        (["--width", "320"], "at least 640x360"),
+        (["--out", "/nonexistent-dir/e.mp4"], "does not exist"),
+        (["--out", "episode.avi"], "must be an .mp4"),
+    ],
+)
+def test_render_rejects_bad_input(args, message):
+    result = runner.invoke(app, ["render", *args])
+    assert result.exit_code == 2 and message in result.output
