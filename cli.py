@@ -24,24 +24,6 @@ def _root() -> None:
     """aerialpush: a caged quadrotor with an arm pushes a cube to goals on a table."""
 
 
-@app.command()
-def demo(
-    envs: int = typer.Option(4, help="parallel worlds, frictions spread over 0.2-0.6"),
-    seconds: float = typer.Option(20.0, help="simulated seconds"),
-    out: Path = typer.Option(Path("demo_depth.mp4"), help="MP4 of the vehicle cameras' depth"),
-) -> None:
-    """Scripted straight push toward the first goal; prints progress per friction, writes a depth video."""
-    if envs < 1:
-        _fail(f"--envs must be >= 1, got {envs}")
-    if not seconds > 0:
-        _fail(f"--seconds must be > 0, got {seconds}")
-    if not out.parent.is_dir():
-        _fail(f"--out: directory {out.parent} does not exist")
-    from aerialpush.demo import run_demo
-
-    run_demo(envs, seconds, out)
-
-
 @app.command("eval")
 def eval_command(
     policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),
