@@ -1,0 +1,61 @@
+"""Uniform replay of fixed-length sequences, stored per env in a ring buffer (torch, CPU)."""
+
+from __future__ import annotations
+
+import torch
+
+
+class SequenceReplay:
+    """Holds the last `capacity` steps of each of `num_envs` envs; `sample(batch, length)` draws
+    sequences uniformly over all stored start points that have `length` steps after them.
+
+    Each step stores the observation keys given by `spec` ({name: (shape, dtype)}) plus the action
+    taken before it (`action`), so a sequence is (o_t, a_{t-1}) pairs, Dreamer's convention.
+    """
+
+    def __init__(
+        self,
+        spec: dict[str, tuple[tuple[int, ...], torch.dtype]],
+        action_dim: int,
+        num_envs: int,
+        capacity: int,
+    ):
+        self.num_envs, self.capacity = num_envs, capacity
+        self.data = {
+            k: torch.zeros(num_envs, capacity, *shape, dtype=dtype)
+            for k, (shape, dtype) in spec.items()
+        }
+        self.data["action"] = torch.zeros(num_envs, capacity, action_dim)
+        self.cursor = 0  # next write position (same for all envs: they step in lockstep)
+        self.count = 0  # steps stored per env
+
+    def __len__(self) -> int:
+        return self.count * self.num_envs
+
+    def add(self, step: dict[str, torch.Tensor]) -> None:
+        """step: {name: [num_envs, ...]} including `action`."""
+        for key, buf in self.data.items():
+            buf[:, self.cursor] = step[key].to(buf.dtype).cpu()
+        self.cursor = (self.cursor + 1) % self.capacity
+        self.count = min(self.count + 1, self.capacity)
+
+    def sample(
+        self, batch: int, length: int, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
+        """{name: [length, batch, ...]} sequences in time order."""
+        if self.count < length:
+            raise ValueError(
+                f"replay holds {self.count} steps per env, fewer than a sequence of {length}"
+            )
+        starts_per_env = self.count - length + 1
+        env = torch.randint(self.num_envs, (batch,), generator=generator)
+        start = torch.randint(starts_per_env, (batch,), generator=generator)
+        oldest = (self.cursor - self.count) % self.capacity
+        index = (
+            oldest + start[:, None] + torch.arange(length)[None, :]
+        ) % self.capacity  # [batch, length]
+        out = {}
+        for key, buf in self.data.items():
+            seq = buf[env[:, None], index]  # [batch, length, ...]
+            out[key] = seq.transpose(0, 1).contiguous()
+        return out
