@@ -44,3 +44,41 @@ def test_replay_sequences_are_contiguous_in_time_per_env():
     assert times.min() >= 15 and times.max() <= 24  # only the last `capacity` steps
     with pytest.raises(ValueError, match="fewer than a sequence"):
         SequenceReplay(spec, 1, 1, 10).sample(1, 4)
+
+
+def test_world_model_loss_decreases_on_a_fixed_batch():
+    from aerialpush.agent.rssm import RSSMConfig
+    from aerialpush.agent.world_model import WorldModel, WorldModelConfig
+
+    torch.manual_seed(0)
+    obs_space = {
+        "state": ((5,), torch.float32),
+        "depth": ((1, 16, 16), torch.float32),
+        "reward": ((), torch.float32),
+        "is_first": ((), torch.bool),
+        "is_terminal": ((), torch.bool),
+    }
+    cfg = WorldModelConfig(
+        rssm=RSSMConfig(deter=32, hidden=16, groups=4, classes=4), units=32, cnn_depth=4
+    )
+    wm = WorldModel(obs_space, action_dim=2, config=cfg)
+    T, B = 8, 4
+    batch = {
+        "state": torch.randn(T, B, 5),
+        "depth": torch.rand(T, B, 1, 16, 16),
+        "reward": torch.randn(T, B) * 10,
+        "is_first": torch.zeros(T, B, dtype=torch.bool),
+        "is_terminal": torch.zeros(T, B, dtype=torch.bool),
+        "action": torch.randn(T, B, 2),
+    }
+    batch["is_first"][0] = True
+    opt = torch.optim.Adam(wm.parameters(), lr=3e-3)
+    first, posts, metrics = wm.loss(batch)
+    assert posts["deter"].shape == (T, B, 32)
+    assert {"wm/kl", "wm/vector", "wm/depth", "wm/reward", "wm/continue"} <= set(metrics)
+    for _ in range(60):
+        loss, _, _ = wm.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert loss.item() < 0.7 * first.item()
