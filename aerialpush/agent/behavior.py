@@ -1,0 +1,110 @@
+"""Actor-critic in imagination (DreamerV3): roll the world model forward from replayed posterior
+states with the actor, compute lambda-returns from predicted rewards, continues and critic values,
+and train the critic (two-hot regression with a slow-critic regulariser) and the actor (REINFORCE
+with percentile-normalised advantages and an entropy bonus)."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from aerialpush.agent.distributions import BoundedNormal, TwoHot
+from aerialpush.agent.networks import mlp
+from aerialpush.agent.returns import ReturnNormalizer, lambda_returns
+
+
+@dataclass(frozen=True)
+class BehaviorConfig:
+    horizon: int = 15
+    gamma: float = 0.997
+    lam: float = 0.95
+    entropy: float = 3e-4
+    slow_critic_decay: float = 0.98  # EMA of the slow critic, updated every train step
+    slow_critic_reg: float = 1.0  # weight of the regulariser towards the slow critic
+    units: int = 64
+    layers: int = 2
+    bins: int = 255
+    imagine_starts: int = 0  # 0: imagine from every replayed state; K > 0: the last K per sequence
+
+
+class Behavior(nn.Module):
+    def __init__(self, feat_dim: int, action_dim: int, config: BehaviorConfig | None = None):
+        super().__init__()
+        self.config = c = config or BehaviorConfig()
+        self.actor = mlp(feat_dim, 2 * action_dim, c.layers, c.units)
+        self.critic = mlp(feat_dim, c.bins, c.layers, c.units)
+        nn.init.zeros_(self.critic[-1].weight)
+        nn.init.zeros_(self.critic[-1].bias)
+        self.slow_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.two_hot = TwoHot(c.bins)
+        self.normalizer = ReturnNormalizer()
+
+    def policy(self, feat: torch.Tensor) -> BoundedNormal:
+        raw_mean, raw_std = self.actor(feat).chunk(2, -1)
+        return BoundedNormal(raw_mean, raw_std)
+
+    def value(self, feat: torch.Tensor, slow: bool = False) -> torch.Tensor:
+        return self.two_hot.mean((self.slow_critic if slow else self.critic)(feat))
+
+    def imagine(self, world_model, start: dict[str, torch.Tensor]):
+        """Roll out `horizon` steps without gradients. start: states [B, ...]. Returns feats
+        [H + 1, B, F], actions [H, B, A], rewards [H, B], continues [H, B]."""
+        rssm = world_model.rssm
+        state = start
+        feats, actions = [rssm.feat(state)], []
+        with torch.no_grad():
+            for _ in range(self.config.horizon):
+                action = self.policy(feats[-1]).sample()
+                state = rssm.img_step(state, action)
+                feats.append(rssm.feat(state))
+                actions.append(action)
+            feat = torch.stack(feats)
+            rewards = world_model.two_hot.mean(world_model.reward_head(feat[1:]))
+            continues = torch.sigmoid(world_model.cont_head(feat[1:])[..., 0])
+        return feat, torch.stack(actions), rewards, continues
+
+    def loss(self, world_model, posts: dict[str, torch.Tensor]):
+        """posts: posterior states [T, B, ...] from the world model (detached here)."""
+        c = self.config
+        self.two_hot.to(posts["deter"].device)
+        if c.imagine_starts > 0:
+            posts = {k: v[-c.imagine_starts :] for k, v in posts.items()}
+        start = {k: v.detach().reshape(-1, *v.shape[2:]) for k, v in posts.items()}
+        feat, actions, rewards, continues = self.imagine(world_model, start)
+        with torch.no_grad():
+            values = self.value(feat)
+            returns = lambda_returns(rewards, values, continues, c.lam, c.gamma)  # [H, B]
+            # weight of each imagined step: the probability that the episode is still running
+            weights = torch.cumprod(
+                torch.cat([torch.ones_like(continues[:1]), c.gamma * continues[:-1]]), 0
+            )
+            self.normalizer.update(returns)
+            scale = self.normalizer.scale().to(returns.device)
+            advantage = (returns - values[:-1]) / scale
+            slow_target = self.value(feat[:-1], slow=True)
+        dist = self.policy(feat[:-1])
+        actor_loss = -(
+            weights * (dist.log_prob(actions) * advantage + c.entropy * dist.entropy())
+        ).mean()
+        logits = self.critic(feat[:-1])
+        critic_loss = weights * (
+            self.two_hot.loss(logits, returns)
+            + c.slow_critic_reg * self.two_hot.loss(logits, slow_target)
+        )
+        metrics = {
+            "ac/return": returns.mean().item(),
+            "ac/value": values.mean().item(),
+            "ac/return_scale": float(scale),
+            "ac/entropy": dist.entropy().mean().item(),
+            "ac/imagined_reward": rewards.mean().item(),
+        }
+        return actor_loss, critic_loss.mean(), metrics
+
+    @torch.no_grad()
+    def update_slow_critic(self) -> None:
+        d = self.config.slow_critic_decay
+        for slow, fast in zip(self.slow_critic.parameters(), self.critic.parameters(), strict=True):
+            slow.mul_(d).add_(fast, alpha=1 - d)

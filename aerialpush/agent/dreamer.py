@@ -1,0 +1,95 @@
+"""`Dreamer`: the agent that acts with a per-env recurrent state and trains its world model and
+actor-critic on replayed sequences. It knows only the observation/action specs of its env.
+
+Optimiser (documented substitute): Adam with gradient-norm clipping in place of the reference's
+LaProp with adaptive gradient clipping; learning rates as in DreamerV3 (model 1e-4, actor and critic
+3e-5), no warm-up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from aerialpush.agent.behavior import Behavior, BehaviorConfig
+from aerialpush.agent.world_model import WorldModel, WorldModelConfig
+
+
+@dataclass(frozen=True)
+class DreamerConfig:
+    world_model: WorldModelConfig = field(default_factory=WorldModelConfig)
+    behavior: BehaviorConfig = field(default_factory=BehaviorConfig)
+    model_lr: float = 1e-4
+    actor_lr: float = 3e-5
+    critic_lr: float = 3e-5
+    grad_clip: float = 100.0
+    adam_eps: float = 1e-8
+
+
+class Dreamer:
+    def __init__(
+        self,
+        obs_space: dict,
+        action_dim: int,
+        num_envs: int,
+        config: DreamerConfig | None = None,
+        device: str = "cpu",
+    ):
+        self.config = c = config or DreamerConfig()
+        self.device = torch.device(device)
+        self.action_dim = action_dim
+        self.world_model = WorldModel(obs_space, action_dim, c.world_model).to(self.device)
+        self.behavior = Behavior(self.world_model.rssm.feat_dim, action_dim, c.behavior).to(
+            self.device
+        )
+        self.model_opt = torch.optim.Adam(
+            self.world_model.parameters(), lr=c.model_lr, eps=c.adam_eps
+        )
+        self.actor_opt = torch.optim.Adam(
+            self.behavior.actor.parameters(), lr=c.actor_lr, eps=c.adam_eps
+        )
+        self.critic_opt = torch.optim.Adam(
+            self.behavior.critic.parameters(), lr=c.critic_lr, eps=c.adam_eps
+        )
+        self.num_envs = num_envs
+        self.state = self.world_model.rssm.initial(num_envs, self.device)
+        self.prev_action = torch.zeros(num_envs, action_dim, device=self.device)
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, torch.Tensor], explore: bool = True) -> torch.Tensor:
+        """obs: {name: [N, ...]} with `is_first`; returns actions [N, A] in [-1, 1]. The recurrent
+        state is kept per env and reset where is_first."""
+        obs = {k: v.to(self.device) for k, v in obs.items() if not k.startswith("log/")}
+        embed = self.world_model.encode(obs)
+        self.state, _ = self.world_model.rssm.obs_step(
+            self.state, self.prev_action, embed, obs["is_first"].bool()
+        )
+        dist = self.behavior.policy(self.world_model.rssm.feat(self.state))
+        action = dist.sample() if explore else dist.mode()
+        self.prev_action = action
+        return action.cpu()
+
+    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
+        c = self.config
+        batch = {k: v.to(self.device) for k, v in batch.items()}
+        model_loss, posts, metrics = self.world_model.loss(batch)
+        self.model_opt.zero_grad(set_to_none=True)
+        model_loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), c.grad_clip)
+        self.model_opt.step()
+        actor_loss, critic_loss, ac_metrics = self.behavior.loss(self.world_model, posts)
+        self.actor_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        (actor_loss + critic_loss).backward()
+        torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), c.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), c.grad_clip)
+        self.actor_opt.step()
+        self.critic_opt.step()
+        self.behavior.update_slow_critic()
+        metrics.update(ac_metrics)
+        metrics["wm/loss"] = model_loss.item()
+        metrics["ac/actor_loss"] = actor_loss.item()
+        metrics["ac/critic_loss"] = critic_loss.item()
+        return metrics
