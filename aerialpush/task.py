@@ -65,15 +65,20 @@ def kinematics(raw: torch.Tensor, manipulator_origin: torch.Tensor) -> Kinematic
     """raw [N, 2, 13] simulator state -> Kinematics; manipulator_origin [3] in B."""
     rot = quat_to_matrix(raw[:, 0, 3:7])
     p_v = raw[:, 0, 0:3]
-    rot_t = rot.transpose(1, 2)
+    # elementwise products instead of batched 3x3 matmuls: much cheaper in torch for [N, 3, 3]
     return Kinematics(
         rot=rot,
-        p_m=p_v + rot @ manipulator_origin,
+        p_m=p_v + (rot * manipulator_origin).sum(-1),
         p_o=raw[:, 1, 0:3],
-        vel_body=(rot_t @ raw[:, 0, 7:10, None])[..., 0],
-        omega_body=(rot_t @ raw[:, 0, 10:13, None])[..., 0],
+        vel_body=to_body(rot, raw[:, 0, 7:10]),
+        omega_body=to_body(rot, raw[:, 0, 10:13]),
         vehicle_pos=p_v,
     )
+
+
+def to_body(rot: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """R^T v for rot [N, 3, 3], v [N, 3]."""
+    return (rot * v[:, :, None]).sum(1)
 
 
 def goal_distance(p_o_xy: torch.Tensor, goal_xy: torch.Tensor) -> torch.Tensor:
@@ -87,12 +92,11 @@ def observation(
     u_mg^xy (M, normalised in 2-D). goal [N, 3] in W."""
     rot = kin.rot
     roll = torch.atan2(rot[:, 2, 1], rot[:, 2, 2])
-    pitch = torch.asin((-rot[:, 2, 0]).clamp(-1.0, 1.0))
-    rot_t = rot.transpose(1, 2)
+    pitch = torch.atan2(-rot[:, 2, 0], torch.hypot(rot[:, 2, 1], rot[:, 2, 2]))
     to_obj = kin.p_o - kin.p_m
     d_mo = to_obj.norm(dim=-1)
-    u_mo = (rot_t @ to_obj[..., None])[..., 0] / d_mo.clamp_min(1e-9)[:, None]
-    to_goal = (rot_t @ (goal - kin.p_m)[..., None])[..., 0][:, :2]
+    u_mo = to_body(rot, to_obj) / d_mo.clamp_min(1e-9)[:, None]
+    to_goal = to_body(rot, goal - kin.p_m)[:, :2]
     u_mg = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-9)
     parts = [roll[:, None], pitch[:, None], kin.vel_body, kin.omega_body, d_mo[:, None], u_mo]
     parts += [d_og[:, None], delta_d_og[:, None], u_mg]
