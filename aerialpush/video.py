@@ -21,6 +21,7 @@ from aerialpush.config import EnvConfig
 from aerialpush.env import PushEnv
 from aerialpush.kernels.shaded import render_shaded
 from aerialpush.policies import builtin_policy
+from aerialpush.task import quat_to_matrix
 
 PURPLE = (200, 40, 160)  # BGR
 BLUE = (230, 120, 20)
@@ -61,14 +62,7 @@ class Projector:
     """World points -> pixel coordinates of the third-person camera (same pinhole as the kernel)."""
 
     def __init__(self, pose: np.ndarray, width: int, height: int, hfov_deg: float):
-        w, x, y, z = pose[3:]
-        self.rot = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-            ]
-        )
+        self.rot = quat_to_matrix(torch.tensor(pose[3:], dtype=torch.float64)).numpy()
         self.origin = pose[:3]
         self.size = (width, height)
         self.tan_x = math.tan(math.radians(hfov_deg) / 2)
