@@ -57,8 +57,8 @@ class Behavior(nn.Module):
         feats, actions = [rssm.feat(state)], []
         with torch.no_grad():
             for _ in range(self.config.horizon):
-                action = self.policy(feats[-1]).sample()
-                state = rssm.img_step(state, action)
+                action = self.policy(feats[-1]).sample_raw()
+                state = rssm.img_step(state, action.clamp(-1.0, 1.0))
                 feats.append(rssm.feat(state))
                 actions.append(action)
             feat = torch.stack(feats)

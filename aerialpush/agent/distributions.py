@@ -98,6 +98,10 @@ class BoundedNormal:
     def sample(self) -> torch.Tensor:
         return self.normal.rsample().clamp(-1.0, 1.0)
 
+    def sample_raw(self) -> torch.Tensor:
+        """An unclipped sample; clip it before acting, score it unclipped (unbiased REINFORCE)."""
+        return self.normal.rsample()
+
     def mode(self) -> torch.Tensor:
         return self.mean
 
