@@ -45,13 +45,10 @@ def eval_command(
         parse_frictions,
         results_table_rows,
     )
-    from aerialpush.policies import BUILTIN_POLICIES, builtin_policy
+    from aerialpush.policies import builtin_policy, check_policy
 
     try:
-        if policy not in BUILTIN_POLICIES:
-            raise ValueError(
-                f"unknown policy {policy!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
-            )
+        check_policy(policy)
         config = EvalConfig(
             policy=policy,
             tasks=tuple(task) if task else ("alternating", "random"),
@@ -94,16 +91,13 @@ def sweep(
 ) -> None:
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
     from aerialpush.evaluate import EvalConfig, evaluate
-    from aerialpush.policies import BUILTIN_POLICIES, builtin_policy
+    from aerialpush.policies import builtin_policy, check_policy
     from aerialpush.sweep import parse_friction_spec, write_sweep
 
     policies = list(policy) if policy else ["scripted"]
     try:
         for name in policies:
-            if name not in BUILTIN_POLICIES:
-                raise ValueError(
-                    f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
-                )
+            check_policy(name)
         frictions = parse_friction_spec(friction)
         configs = {
             name: EvalConfig(
@@ -154,13 +148,10 @@ def render(
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
     from aerialpush.config import TASKS
     from aerialpush.evaluate import check_writable
-    from aerialpush.policies import BUILTIN_POLICIES
+    from aerialpush.policies import check_policy
 
     try:
-        if policy not in BUILTIN_POLICIES:
-            raise ValueError(
-                f"unknown policy {policy!r}; choose one of {', '.join(BUILTIN_POLICIES)}"
-            )
+        check_policy(policy)
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
         if not 0.0 <= friction <= 2.0:

@@ -135,14 +135,15 @@ def check_writable(path: Path) -> None:
         raise ValueError(f"{path} is a directory")
 
 
-def write_json_atomic(path: Path, payload: dict) -> None:
-    """Write JSON through a temporary file and a rename: a reader never sees half a file."""
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write through a temporary file in the same directory and a rename: a reader never sees
+    half a file, and a failed write leaves nothing behind."""
     fd, tmp = tempfile.mkstemp(
         dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp"
     )
     try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f, indent=2)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
@@ -150,6 +151,10 @@ def write_json_atomic(path: Path, payload: dict) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_json_atomic(path: Path, payload: dict) -> None:
+    write_atomic(path, json.dumps(payload, indent=2).encode())
 
 
 def parse_frictions(text: str) -> tuple[float, ...]:

@@ -70,11 +70,16 @@ class ZeroPolicy:
         return torch.zeros(self.num_envs, 4)
 
 
+def check_policy(name: str) -> None:
+    """Raise ValueError naming an unknown built-in policy."""
+    if name not in BUILTIN_POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}")
+
+
 def builtin_policy(name: str, env: PushEnv, seed: int = 0) -> Policy:
+    check_policy(name)
     if name == "scripted":
         return ScriptedPolicy(env)
     if name == "random":
         return RandomPolicy(env, seed)
-    if name == "zero":
-        return ZeroPolicy(env)
-    raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}")
+    return ZeroPolicy(env)

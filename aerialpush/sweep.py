@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aerialpush.evaluate import parse_frictions  # noqa: E402
+from aerialpush.evaluate import parse_frictions, write_atomic  # noqa: E402
 
 
 def parse_friction_spec(text: str) -> tuple[float, ...]:
@@ -59,11 +59,9 @@ def write_sweep(out_dir: Path, cells: list[dict], config: dict) -> dict[str, Pat
                 c["completions_std"],
             ]
         )
-    _write_atomic(paths["csv"], buffer.getvalue().encode())
-    _write_atomic(
-        paths["json"], json.dumps({"results": cells, "config": config}, indent=2).encode()
-    )
-    _write_atomic(paths["png"], _figure_png(cells, config.get("seconds", 100.0)))
+    write_atomic(paths["csv"], buffer.getvalue().encode())
+    write_atomic(paths["json"], json.dumps({"results": cells, "config": config}, indent=2).encode())
+    write_atomic(paths["png"], _figure_png(cells, config.get("seconds", 100.0)))
     return paths
 
 
@@ -97,9 +95,3 @@ def _figure_png(cells: list[dict], seconds: float) -> bytes:
     fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
     return buffer.getvalue()
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)

@@ -11,6 +11,12 @@ from aerialpush.cli import app
 runner = CliRunner()
 
 
+def _assert_usage_error(result, message: str) -> None:
+    """Bad input: exit code 2 and the message in the output."""
+    assert result.exit_code == 2
+    assert message in result.output
+
+
 def test_eval_writes_results_of_the_documented_shape(tmp_path):
     out = tmp_path / "eval.json"
     args = ["eval", "--policy", "zero", "--friction", "0.2,0.5", "--envs", "3", "--seconds", "2"]
@@ -64,8 +70,7 @@ def test_eval_scripted_completes_goals(tmp_path):
 )
 def test_eval_rejects_bad_input_in_one_line(args, message):
     result = runner.invoke(app, ["eval", *args])
-    assert result.exit_code == 2
-    assert message in result.output
+    _assert_usage_error(result, message)
     assert "Traceback" not in result.output
     assert len([line for line in result.output.splitlines() if line.startswith("error:")]) == 1
 
@@ -98,7 +103,7 @@ def test_sweep_writes_csv_json_and_png(tmp_path):
 )
 def test_sweep_rejects_bad_ranges(spec, message, tmp_path):
     result = runner.invoke(app, ["sweep", "--friction", spec, "--out", str(tmp_path / "s")])
-    assert result.exit_code == 2 and message in result.output
+    _assert_usage_error(result, message)
     assert not (tmp_path / "s").exists()  # nothing half-written
 
 
@@ -145,5 +150,4 @@ def test_render_writes_a_video_that_reads_back(tmp_path):
     ],
 )
 def test_render_rejects_bad_input(args, message):
-    result = runner.invoke(app, ["render", *args])
-    assert result.exit_code == 2 and message in result.output
+    _assert_usage_error(runner.invoke(app, ["render", *args]), message)

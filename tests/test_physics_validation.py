@@ -5,6 +5,8 @@ import math
 import pytest
 import torch
 
+from aerialpush.task import quat_to_matrix
+
 MASS = 0.5  # kg, the object (assets/scene.toml)
 START_X = -0.25  # m
 
@@ -180,15 +182,7 @@ def test_vehicle_camera_matches_the_same_pose_given_explicitly(sim):
     pitch = sim.params.camera_pitch_down
     q_cam = _quat_mul(q_v, torch.tensor([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]))
     s = sim.state()
-    w, x, y, z = s.vehicle_quat[0].double().tolist()
-    rot = torch.tensor(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ],
-        dtype=torch.float64,
-    )
+    rot = quat_to_matrix(s.vehicle_quat[0:1].double())[0]
     cam_pos = s.vehicle_pos[0].double() + rot @ torch.tensor(sim.params.camera_position).double()
     pose = torch.cat([cam_pos.float(), q_cam])
     own = sim.render_depth(48)[0, 0]

@@ -62,9 +62,8 @@ class WorldModel(nn.Module):
         )
         self.reward_head = mlp(feat, c.bins, c.layers, c.units)
         self.cont_head = mlp(feat, 1, c.layers, c.units)
-        for head in (self.reward_head,):  # zero-init the output layer, as the reference does
-            nn.init.zeros_(head[-1].weight)
-            nn.init.zeros_(head[-1].bias)
+        nn.init.zeros_(self.reward_head[-1].weight)  # zero-init the output, as the reference does
+        nn.init.zeros_(self.reward_head[-1].bias)
         self.two_hot = TwoHot(c.bins)
         self.vec_sizes = [inputs[k][0][0] for k in self.vector_keys]
 
