@@ -24,6 +24,84 @@ def _root() -> None:
     """aerialpush: a caged quadrotor with an arm pushes a cube to goals on a table."""
 
 
+def _parse_prefill(text: str) -> tuple[str, int]:
+    """`scripted:STEPS` or `random:STEPS` -> (policy, env steps)."""
+    name, _, steps = text.partition(":")
+    if not steps.strip().isdigit():
+        raise ValueError(f"--prefill expects POLICY:STEPS (e.g. scripted:64000), got {text!r}")
+    return name.strip(), int(steps)
+
+
+@app.command()
+def train(
+    preset: str = typer.Option("cpu", help="debug | cpu | paper"),
+    task: str = typer.Option(None, help="alternating | random (default: the preset's)"),
+    envs: int = typer.Option(None, help="parallel envs (default: the preset's)"),
+    steps: int = typer.Option(None, help="env steps to train for, summed over envs"),
+    hours: float = typer.Option(None, help="wall-clock budget in hours (0: none)"),
+    logdir: Path = typer.Option(Path("runs/push"), help="run directory"),
+    seed: int = typer.Option(None, help="training seed (default 0)"),
+    device: str = typer.Option(None, help="cpu | cuda (the agent's and the physics' device)"),
+    depth: bool = typer.Option(None, "--depth/--no-depth", help="depth images as agent input"),
+    prefill: str = typer.Option(
+        None, help="POLICY:STEPS seeds the replay before training (scripted:64000, random:2048)"
+    ),
+    set_: list[str] = typer.Option(None, "--set", help="override any config field: key=value"),
+    resume: bool = typer.Option(False, help="continue the run in --logdir from its checkpoint"),
+) -> None:
+    """Train DreamerV3 on the push task; metrics, checkpoints and config land in --logdir."""
+    import dataclasses
+
+    from aerialpush.checkpoint import LATEST, CheckpointError
+    from aerialpush.config_io import apply_overrides
+    from aerialpush.train import load_run_config
+    from aerialpush.train import train as run_training
+    from aerialpush.train_config import preset as preset_config
+
+    try:
+        if resume:
+            if not (logdir / LATEST).is_file():
+                raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
+            config = load_run_config(logdir)
+        else:
+            config = preset_config(preset)
+        env_changes = {}
+        if task is not None:
+            env_changes["task"] = task
+        if envs is not None:
+            env_changes["num_envs"] = envs
+        if depth is not None:
+            env_changes["depth"] = depth
+        if device is not None:
+            env_changes["sim"] = dataclasses.replace(config.env.sim, arch=device)
+        changes = {}
+        if env_changes:
+            changes["env"] = config.env.replace(**env_changes)
+        for name, value in (("steps", steps), ("hours", hours), ("seed", seed), ("device", device)):
+            if value is not None:
+                changes[name] = value
+        if prefill is not None:
+            changes["prefill_policy"], changes["prefill_steps"] = _parse_prefill(prefill)
+        config = apply_overrides(config.replace(**changes), set_ or [])
+        if logdir.exists() and not logdir.is_dir():
+            raise ValueError(f"--logdir {logdir} exists and is not a directory")
+        if not resume and (logdir / LATEST).exists():
+            raise ValueError(f"{logdir} already holds a run; pass --resume or another --logdir")
+    except (ValueError, CheckpointError) as e:
+        _fail(str(e))
+    summary = run_training(
+        config, logdir, resume=resume, show_progress=sys.stderr.isatty(), echo=typer.echo
+    )
+    c = summary["counters"]
+    typer.echo(
+        f"{'interrupted' if summary['interrupted'] else 'done'}: {c['env_steps']} env steps, "
+        f"{c['updates']} updates, {c['seconds'] / 60:.1f} min; checkpoint {logdir / LATEST}"
+    )
+    for key, value in summary["eval"].items():
+        if key.count("/") == 2:
+            typer.echo(f"  {key}: {value:.2f}")
+
+
 @app.command("eval")
 def eval_command(
     policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),

@@ -75,8 +75,8 @@ def evaluate_task(
     )
     env = PushEnv(env_config)
     policy = make_policy(env)
-    if policy.needs_depth:  # the policy decides whether it needs depth images
-        env = PushEnv(env_config.replace(depth=True))
+    if policy.needs_depth:  # the policy decides whether it needs depth images (and their size)
+        env = PushEnv(env_config.replace(depth=True, depth_size=getattr(policy, "depth_size", 64)))
         policy = make_policy(env)
     steps = env.config.episode_steps
     bar = progress.add_task(f"{task}", total=steps) if progress is not None else None

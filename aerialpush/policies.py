@@ -39,6 +39,24 @@ class ScriptedPolicy:
         return self.pusher.act(env.sim.raw_state(), env.goal_xy)
 
 
+class AgentPolicy:
+    """A trained agent acting greedily (the policy's mode) with its own recurrent state.
+
+    trained_env: the EnvConfig the agent was trained with (decides whether it sees depth)."""
+
+    def __init__(self, agent, env: PushEnv, trained_env, explore: bool = False):
+        self.needs_depth = bool(trained_env.depth)
+        self.depth_size = trained_env.depth_size
+        self.actor = agent.recurrent_actor(env.num_envs)
+        self.explore = explore
+
+    def reset(self, mask: torch.Tensor) -> None:
+        pass  # the recurrent state resets on is_first
+
+    def act(self, obs, env: PushEnv) -> torch.Tensor:
+        return self.actor.act(obs, explore=self.explore)
+
+
 class RandomPolicy:
     """Uniform actions in [-1, 1]^4 from a seeded generator."""
 

@@ -1,7 +1,13 @@
 """Actor-critic in imagination (DreamerV3): roll the world model forward from replayed posterior
 states with the actor, compute lambda-returns from predicted rewards, continues and critic values,
-and train the critic (two-hot regression with a slow-critic regulariser) and the actor (REINFORCE
-with percentile-normalised advantages and an entropy bonus)."""
+and train the critic (two-hot regression with a slow-critic regulariser) and the actor with
+percentile-normalised returns and an entropy bonus.
+
+Two actor gradients (`actor_grad`): "reinforce" (the 2025 reference: score-function gradient of
+the normalised advantage) and "dynamics" (the 2023 reference's choice for continuous actions:
+backpropagate the normalised lambda-return through the frozen world model's imagined rollout).
+"dynamics" is the default here: on continuous control it needs far fewer updates, which is what a
+2-core CPU cannot afford to spend."""
 
 from __future__ import annotations
 
@@ -28,6 +34,13 @@ class BehaviorConfig:
     layers: int = 2
     bins: int = 255
     imagine_starts: int = 0  # 0: imagine from every replayed state; K > 0: the last K per sequence
+    actor_grad: str = "dynamics"  # "dynamics" | "reinforce"
+
+    def __post_init__(self):
+        if self.actor_grad not in ("dynamics", "reinforce"):
+            raise ValueError(
+                f"actor_grad must be 'dynamics' or 'reinforce', got {self.actor_grad!r}"
+            )
 
 
 class Behavior(nn.Module):
@@ -49,15 +62,16 @@ class Behavior(nn.Module):
     def value(self, feat: torch.Tensor, slow: bool = False) -> torch.Tensor:
         return self.two_hot.mean((self.slow_critic if slow else self.critic)(feat))
 
-    def imagine(self, world_model, start: dict[str, torch.Tensor]):
-        """Roll out `horizon` steps without gradients. start: states [B, ...]. Returns feats
-        [H + 1, B, F], actions [H, B, A], rewards [H, B], continues [H, B]."""
+    def imagine(self, world_model, start: dict[str, torch.Tensor], grad: bool = False):
+        """Roll out `horizon` steps from start states [B, ...]; with grad, the rollout is
+        differentiable with respect to the actions (reparameterised samples). Returns feats
+        [H + 1, B, F], actions [H, B, A] (unclipped samples), rewards [H, B], continues [H, B]."""
         rssm = world_model.rssm
         state = start
         feats, actions = [rssm.feat(state)], []
-        with torch.no_grad():
+        with torch.set_grad_enabled(grad):
             for _ in range(self.config.horizon):
-                action = self.policy(feats[-1]).sample_raw()
+                action = self.policy(feats[-1].detach()).sample_raw()
                 state = rssm.img_step(state, action.clamp(-1.0, 1.0))
                 feats.append(rssm.feat(state))
                 actions.append(action)
@@ -73,22 +87,28 @@ class Behavior(nn.Module):
         if c.imagine_starts > 0:
             posts = {k: v[-c.imagine_starts :] for k, v in posts.items()}
         start = {k: v.detach().reshape(-1, *v.shape[2:]) for k, v in posts.items()}
-        feat, actions, rewards, continues = self.imagine(world_model, start)
-        with torch.no_grad():
+        dynamics = c.actor_grad == "dynamics"
+        feat, actions, rewards, continues = self.imagine(world_model, start, grad=dynamics)
+        # In "dynamics" mode returns carry gradients to the actor through the rollout; the caller
+        # restricts the backward pass to the actor's parameters (the model and critic stay fixed).
+        with torch.set_grad_enabled(dynamics):
             values = self.value(feat)
             returns = lambda_returns(rewards, values, continues, c.lam, c.gamma)  # [H, B]
+        with torch.no_grad():
             # weight of each imagined step: the probability that the episode is still running
             weights = torch.cumprod(
                 torch.cat([torch.ones_like(continues[:1]), c.gamma * continues[:-1]]), 0
-            )
+            ).detach()
             self.normalizer.update(returns)
             scale = self.normalizer.scale().to(returns.device)
-            advantage = (returns - values[:-1]) / scale
-            slow_target = self.value(feat[:-1], slow=True)
-        dist = self.policy(feat[:-1])
-        actor_loss = -(
-            weights * (dist.log_prob(actions) * advantage + c.entropy * dist.entropy())
-        ).mean()
+            slow_target = self.value(feat[:-1].detach(), slow=True)
+        dist = self.policy(feat[:-1].detach())
+        if dynamics:
+            objective = returns / scale
+        else:
+            objective = dist.log_prob(actions.detach()) * ((returns - values[:-1]) / scale).detach()
+        actor_loss = -(weights * (objective + c.entropy * dist.entropy())).mean()
+        returns, feat = returns.detach(), feat.detach()
         logits = self.critic(feat[:-1])
         critic_loss = weights * (
             self.two_hot.loss(logits, returns)

@@ -53,22 +53,40 @@ class Dreamer:
             self.behavior.critic.parameters(), lr=c.critic_lr, eps=c.adam_eps
         )
         self.num_envs = num_envs
-        self.state = self.world_model.rssm.initial(num_envs, self.device)
-        self.prev_action = torch.zeros(num_envs, action_dim, device=self.device)
+        self.actor = self.recurrent_actor(num_envs)
 
-    @torch.no_grad()
+    def recurrent_actor(self, num_envs: int) -> RecurrentActor:
+        """A policy with its own per-env recurrent state (training, evaluation, rendering)."""
+        return RecurrentActor(self, num_envs)
+
     def act(self, obs: dict[str, torch.Tensor], explore: bool = True) -> torch.Tensor:
         """obs: {name: [N, ...]} with `is_first`; returns actions [N, A] in [-1, 1]. The recurrent
         state is kept per env and reset where is_first."""
-        obs = {k: v.to(self.device) for k, v in obs.items() if not k.startswith("log/")}
-        embed = self.world_model.encode(obs)
-        self.state, _ = self.world_model.rssm.obs_step(
-            self.state, self.prev_action, embed, obs["is_first"].bool()
-        )
-        dist = self.behavior.policy(self.world_model.rssm.feat(self.state))
-        action = dist.sample() if explore else dist.mode()
-        self.prev_action = action
-        return action.cpu()
+        return self.actor.act(obs, explore)
+
+    @property
+    def state(self) -> dict[str, torch.Tensor]:
+        return self.actor.state
+
+    def state_dict(self) -> dict:
+        """Networks, optimisers and the return normaliser: tensors and plain containers only."""
+        return {
+            "world_model": self.world_model.state_dict(),
+            "behavior": self.behavior.state_dict(),
+            "model_opt": self.model_opt.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "normalizer": self.behavior.normalizer.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict, optimizers: bool = True) -> None:
+        self.world_model.load_state_dict(state["world_model"])
+        self.behavior.load_state_dict(state["behavior"])
+        self.behavior.normalizer.load_state_dict(state["normalizer"])
+        if optimizers:
+            self.model_opt.load_state_dict(state["model_opt"])
+            self.actor_opt.load_state_dict(state["actor_opt"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
 
     def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
@@ -82,7 +100,9 @@ class Dreamer:
         actor_loss, critic_loss, ac_metrics = self.behavior.loss(self.world_model, posts)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
-        (actor_loss + critic_loss).backward()
+        # each loss reaches only its own network (the actor's may flow through the model)
+        actor_loss.backward(inputs=list(self.behavior.actor.parameters()))
+        critic_loss.backward(inputs=list(self.behavior.critic.parameters()))
         torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), c.grad_clip)
         torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), c.grad_clip)
         self.actor_opt.step()
@@ -93,3 +113,27 @@ class Dreamer:
         metrics["ac/actor_loss"] = actor_loss.item()
         metrics["ac/critic_loss"] = critic_loss.item()
         return metrics
+
+
+class RecurrentActor:
+    """Filters observations through the world model's posterior and acts with the policy; one
+    recurrent state per env, reset where `is_first`."""
+
+    def __init__(self, agent: Dreamer, num_envs: int):
+        self.agent = agent
+        self.state = agent.world_model.rssm.initial(num_envs, agent.device)
+        self.prev_action = torch.zeros(num_envs, agent.action_dim, device=agent.device)
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, torch.Tensor], explore: bool = True) -> torch.Tensor:
+        agent = self.agent
+        inputs = {k: obs[k].to(agent.device) for k in agent.world_model.input_keys}
+        embed = agent.world_model.encode(inputs)
+        is_first = obs["is_first"].to(agent.device).bool()
+        self.state, _ = agent.world_model.rssm.obs_step(
+            self.state, self.prev_action, embed, is_first
+        )
+        dist = agent.behavior.policy(agent.world_model.rssm.feat(self.state))
+        action = dist.sample() if explore else dist.mode()
+        self.prev_action = action
+        return action.cpu()

@@ -67,6 +67,11 @@ class WorldModel(nn.Module):
         self.two_hot = TwoHot(c.bins)
         self.vec_sizes = [inputs[k][0][0] for k in self.vector_keys]
 
+    @property
+    def input_keys(self) -> list[str]:
+        """The observation entries the model encodes (vectors, then images)."""
+        return self.vector_keys + self.image_keys
+
     def encode(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """Observation tensors [..., ...] -> embeddings [..., E] (any leading dims)."""
         parts = []

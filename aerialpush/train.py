@@ -1,0 +1,264 @@
+"""`aerialpush train`: a DreamerV3 agent on the push task, with replay prefill, periodic
+evaluation, metrics (JSONL + TensorBoard), atomic checkpoints, resume and a clean Ctrl-C.
+
+A run directory holds `config.json` (the resolved TrainConfig), `metrics.jsonl`, TensorBoard
+events, `latest.pt` (agent + optimisers + counters) and `replay.pt` (the replay, for --resume).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import signal
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from aerialpush.agent.dreamer import Dreamer
+from aerialpush.agent.replay import SequenceReplay
+from aerialpush.checkpoint import LATEST, load_checkpoint, save_checkpoint
+from aerialpush.config_io import from_dict, to_dict
+from aerialpush.env import PushEnv
+from aerialpush.evaluate import EvalConfig, evaluate_task, write_atomic, write_json_atomic
+from aerialpush.policies import AgentPolicy, ScriptedPolicy
+from aerialpush.run_log import RunLog
+from aerialpush.train_config import TrainConfig
+from aerialpush.trainer import Counters, Trainer
+
+REPLAY = "replay.pt"
+
+
+def space_to_json(space: dict) -> dict:
+    return {
+        k: [list(shape), str(dtype).removeprefix("torch.")] for k, (shape, dtype) in space.items()
+    }
+
+
+def space_from_json(data: dict) -> dict:
+    return {k: (tuple(shape), getattr(torch, dtype)) for k, (shape, dtype) in data.items()}
+
+
+def replay_spec(obs_space: dict) -> dict:
+    """What replay stores per step: images as float16 (half the memory, 1e-3 resolution)."""
+    return {
+        k: (shape, torch.float16 if len(shape) == 3 else dtype)
+        for k, (shape, dtype) in obs_space.items()
+    }
+
+
+class ScriptedPrefill:
+    """The privileged scripted pusher with Gaussian action noise: shows the world model pushes
+    and completions from the first update on."""
+
+    def __init__(self, env: PushEnv, noise: float, generator: torch.Generator):
+        self.env, self.noise, self.generator = env, noise, generator
+        self.policy = ScriptedPolicy(env)
+
+    def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        self.policy.reset(obs["is_first"])
+        action = self.policy.act(obs, self.env)
+        noise = torch.randn(action.shape, generator=self.generator) * self.noise
+        return (action + noise).clamp(-1.0, 1.0)
+
+
+def evaluate_agent(agent: Dreamer, config: TrainConfig) -> dict[str, float]:
+    """Greedy policy on both tasks at config.eval_frictions: mean goals per episode."""
+    eval_config = EvalConfig(
+        policy="checkpoint",
+        frictions=config.eval_frictions,
+        envs=config.eval_envs,
+        seconds=config.eval_seconds,
+        sim=config.env.sim,
+    )
+    metrics = {}
+    for task in eval_config.tasks:
+        rows = evaluate_task(task, eval_config, lambda env: AgentPolicy(agent, env, config.env))
+        for row in rows:
+            metrics[f"eval/{task}/goals_mu{row['friction']:g}"] = row["completions_mean"]
+        metrics[f"eval/{task}/goals"] = sum(r["completions_mean"] for r in rows) / len(rows)
+    return metrics
+
+
+def _save(logdir: Path, config: TrainConfig, agent: Dreamer, trainer: Trainer, obs_space) -> None:
+    replay = trainer.replay
+    buffer = io.BytesIO()
+    torch.save({"data": replay.data, "cursor": replay.cursor, "count": replay.count}, buffer)
+    write_atomic(logdir / REPLAY, buffer.getvalue())
+    save_checkpoint(
+        logdir / LATEST,
+        config=to_dict(config),
+        agent=agent.state_dict(),
+        counters=asdict(trainer.counters),
+        obs_space=space_to_json(obs_space),
+        action_dim=agent.action_dim,
+    )
+
+
+def load_run_config(logdir: Path) -> TrainConfig:
+    """The TrainConfig saved in a run directory's latest checkpoint."""
+    return from_dict(TrainConfig, load_checkpoint(Path(logdir) / LATEST)["config"])
+
+
+def train(
+    config: TrainConfig,
+    logdir: Path,
+    resume: bool = False,
+    show_progress: bool = True,
+    echo=print,
+) -> dict:
+    """Train until config.steps env steps or config.hours; returns the final counters and the last
+    evaluation. With resume, continues from logdir's latest checkpoint (and replay)."""
+    logdir = Path(logdir)
+    logdir.mkdir(parents=True, exist_ok=True)
+    payload = None
+    if resume:
+        payload = load_checkpoint(logdir / LATEST)
+    torch.manual_seed(config.seed)
+    if config.torch_threads > 0:
+        torch.set_num_threads(config.torch_threads)
+    env_config = config.env.replace(seed=config.seed)
+    env = PushEnv(env_config)
+    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, config.device)
+    replay = SequenceReplay(
+        replay_spec(env.obs_space),
+        env.action_dim,
+        env.num_envs,
+        capacity=config.replay_capacity // env.num_envs,
+    )
+    generator = torch.Generator().manual_seed(config.seed)
+    trainer = Trainer(
+        env, agent, replay, config.batch, config.seq_len, config.train_every, generator
+    )
+    if payload is not None:
+        agent.load_state_dict(payload["agent"])
+        trainer.counters = Counters(**payload["counters"])
+        if (logdir / REPLAY).is_file():
+            saved = torch.load(logdir / REPLAY, weights_only=True)
+            replay.data, replay.cursor, replay.count = (
+                saved["data"],
+                saved["cursor"],
+                saved["count"],
+            )
+        echo(
+            f"resumed at {trainer.counters.env_steps} env steps, {trainer.counters.updates} updates"
+        )
+    write_json_atomic(logdir / "config.json", to_dict(config))
+    log = RunLog(logdir)
+
+    if trainer.counters.env_steps < config.prefill_steps:
+        if config.prefill_policy == "scripted":
+            source = ScriptedPrefill(env, config.prefill_action_noise, generator)
+        else:
+
+            def source(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+                return torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1
+
+        echo(f"prefill: {config.prefill_steps} env steps with the {config.prefill_policy} policy")
+        trainer.prefill(config.prefill_steps, source)
+        prefill_episodes = trainer.stats.pop()
+        if prefill_episodes:
+            log.write(trainer.counters.env_steps, _episode_metrics(prefill_episodes, "prefill"))
+
+    stop_requested = False
+
+    def request_stop(signum, frame):
+        nonlocal stop_requested
+        stop_requested = True
+
+    previous_handler = signal.signal(signal.SIGINT, request_stop)
+    start = time.monotonic()
+    deadline = (
+        start + config.hours * 3600.0 - trainer.counters.seconds if config.hours else math.inf
+    )
+    clock = {"log": start, "checkpoint": start, "updates": trainer.counters.updates}
+    next_eval = [
+        (trainer.counters.env_steps // config.eval_every + 1) * config.eval_every
+        if config.eval_every
+        else math.inf
+    ]
+    last_eval: dict[str, float] = {}
+    episodes: list[dict[str, float]] = []
+    columns = (
+        TextColumn("[bold]train"),
+        BarColumn(),
+        TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"),
+    )
+    with Progress(*columns, disable=not show_progress) as progress:
+        bar = progress.add_task(
+            "train", total=config.steps, info="", completed=trainer.counters.env_steps
+        )
+
+        def on_tick(t: Trainer) -> None:
+            nonlocal last_eval
+            now = time.monotonic()
+            episodes.extend(t.stats.pop())
+            progress.update(bar, completed=t.counters.env_steps)
+            if now - clock["log"] >= config.log_every:
+                rate = (t.counters.updates - clock["updates"]) / (now - clock["log"])
+                metrics = {**t.last_metrics, **_episode_metrics(episodes, "train")}
+                metrics.update(
+                    {
+                        "updates": t.counters.updates,
+                        "updates_per_s": rate,
+                        "hours": t.counters.seconds / 3600.0,
+                    }
+                )
+                log.write(t.counters.env_steps, metrics)
+                info = f"{rate:.1f} upd/s"
+                if episodes:
+                    info += f" | return {metrics['train/return']:.0f}"
+                    if "train/goals" in metrics:
+                        info += f" | goals {metrics['train/goals']:.2f}"
+                if "wm/loss" in metrics:
+                    info += f" | wm {metrics['wm/loss']:.2f}"
+                progress.update(bar, info=info)
+                episodes.clear()
+                clock.update(log=now, updates=t.counters.updates)
+            if t.counters.env_steps >= next_eval[0]:
+                next_eval[0] += config.eval_every
+                last_eval = evaluate_agent(agent, config)
+                log.write(t.counters.env_steps, {**last_eval, "hours": t.counters.seconds / 3600})
+                clock["eval_at"] = t.counters.env_steps
+            if now - clock["checkpoint"] >= config.checkpoint_every:
+                _save(logdir, config, agent, t, env.obs_space)
+                clock["checkpoint"] = now
+
+        try:
+            trainer.run(config.steps, deadline, on_tick, lambda: stop_requested)
+        finally:
+            signal.signal(signal.SIGINT, previous_handler)
+            _save(logdir, config, agent, trainer, env.obs_space)
+    if (
+        not stop_requested
+        and config.eval_every
+        and clock.get("eval_at") != trainer.counters.env_steps
+    ):
+        last_eval = evaluate_agent(agent, config)
+        log.write(
+            trainer.counters.env_steps, {**last_eval, "hours": trainer.counters.seconds / 3600}
+        )
+    log.close()
+    summary = {
+        "counters": asdict(trainer.counters),
+        "eval": last_eval,
+        "interrupted": stop_requested,
+    }
+    (logdir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _episode_metrics(episodes: list[dict[str, float]], prefix: str) -> dict[str, float]:
+    if not episodes:
+        return {}
+    out = {f"{prefix}/return": sum(e["return"] for e in episodes) / len(episodes)}
+    goals = [e["goals"] for e in episodes if "goals" in e]
+    if goals:
+        out[f"{prefix}/goals"] = sum(goals) / len(goals)
+    out[f"{prefix}/episodes"] = len(episodes)
+    return out

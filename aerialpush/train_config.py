@@ -1,0 +1,137 @@
+"""`TrainConfig`: everything a training run needs (env, agent, loop, logging, evaluation), and
+the named presets `debug`, `cpu` (the default) and `paper`.
+
+Step counts are env steps summed over the batched envs (16 envs x 1 step = 16 env steps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from aerialpush.agent.behavior import BehaviorConfig
+from aerialpush.agent.dreamer import DreamerConfig
+from aerialpush.agent.rssm import RSSMConfig
+from aerialpush.agent.world_model import WorldModelConfig
+from aerialpush.config import EnvConfig
+
+PREFILL_POLICIES = ("random", "scripted")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    preset: str = "cpu"
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=16, depth=False))
+    agent: DreamerConfig = field(default_factory=DreamerConfig)
+    seed: int = 0  # torch, replay sampling and env seed
+    steps: int = 1_000_000  # env steps to train for (prefill included)
+    hours: float = 0.0  # wall-clock budget in hours; 0 = no limit
+    device: str = "cpu"  # "cpu" | "cuda" (the agent's device; the env follows env.sim.arch)
+    torch_threads: int = 0  # 0: torch's default
+    batch: int = 16  # sequences per update
+    seq_len: int = 64  # steps per sequence
+    train_every: int = 16  # env steps collected per update (replay ratio = batch seq_len / this)
+    replay_capacity: int = 1_000_000  # env steps kept (oldest dropped)
+    prefill_policy: str = "random"  # "random" | "scripted" (privileged controller, SPEC 9 baseline)
+    prefill_steps: int = 2_048  # env steps collected with the prefill policy before any update
+    prefill_action_noise: float = 0.3  # std of Gaussian noise added to scripted prefill actions
+    log_every: float = 30.0  # s between metric records
+    eval_every: int = 100_000  # env steps between evaluations; 0 = never
+    eval_envs: int = 2  # per friction and task
+    eval_seconds: float = 100.0  # s, evaluation episode length
+    eval_frictions: tuple[float, ...] = (0.2, 0.4, 0.6)
+    checkpoint_every: float = 600.0  # s between checkpoints (one is also written at the end)
+
+    def __post_init__(self):
+        if self.prefill_policy not in PREFILL_POLICIES:
+            raise ValueError(
+                f"prefill policy must be one of {', '.join(PREFILL_POLICIES)}, "
+                f"got {self.prefill_policy!r}"
+            )
+        if self.device not in ("cpu", "cuda"):
+            raise ValueError(f"device must be 'cpu' or 'cuda', got {self.device!r}")
+        for name in ("steps", "batch", "seq_len", "train_every", "replay_capacity"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.prefill_steps < 0 or self.hours < 0 or self.eval_every < 0 or self.eval_envs < 1:
+            raise ValueError("prefill_steps, hours and eval_every must be >= 0, eval_envs >= 1")
+        if self.replay_capacity // self.env.num_envs < self.seq_len:
+            raise ValueError(
+                f"replay_capacity {self.replay_capacity} holds fewer than seq_len {self.seq_len} "
+                f"steps per env for {self.env.num_envs} envs"
+            )
+
+    def replace(self, **changes) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _agent(
+    deter, hidden, groups, classes, units, cnn_depth, horizon, starts, **lrs
+) -> DreamerConfig:
+    return DreamerConfig(
+        world_model=WorldModelConfig(
+            rssm=RSSMConfig(deter=deter, hidden=hidden, groups=groups, classes=classes),
+            units=units,
+            cnn_depth=cnn_depth,
+        ),
+        behavior=BehaviorConfig(units=units, horizon=horizon, imagine_starts=starts),
+        **lrs,
+    )
+
+
+# Learning rates: the reference's (model 1e-4, actor/critic 3e-5) are tuned for replay ratios
+# of 512 and long runs; at the CPU default's budget of ~10^4 updates they barely move a
+# zero-initialised two-hot critic, so the small presets use 3x-10x larger rates (measured on
+# the point-mass test env; see README "Agent").
+_FAST_LR = {"model_lr": 3e-4, "actor_lr": 1e-4, "critic_lr": 3e-4}
+
+PRESETS: dict[str, TrainConfig] = {
+    # seconds: every test and smoke run
+    "debug": TrainConfig(
+        preset="debug",
+        env=EnvConfig(num_envs=4, depth=False, depth_size=16),
+        agent=_agent(32, 32, 4, 4, 32, 8, 5, 0, **_FAST_LR),
+        steps=400,
+        batch=4,
+        seq_len=8,
+        train_every=16,
+        replay_capacity=4_000,
+        prefill_steps=64,
+        log_every=1.0,
+        eval_every=0,
+        eval_envs=1,
+        eval_seconds=2.0,
+        eval_frictions=(0.4,),
+        checkpoint_every=60.0,
+    ),
+    # learns on a 2-core CPU: state only, a size-1m-class model, imagination from the last 16
+    # states of each sequence (4x cheaper than from all 64)
+    "cpu": TrainConfig(
+        preset="cpu",
+        env=EnvConfig(num_envs=16, depth=False),
+        agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, **_FAST_LR),
+        hours=2.0,
+        prefill_policy="scripted",
+        prefill_steps=64_000,
+        eval_every=50_000,
+    ),
+    # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model
+    "paper": TrainConfig(
+        preset="paper",
+        env=EnvConfig(num_envs=32, depth=True, depth_size=64),
+        agent=_agent(2048, 256, 32, 16, 256, 32, 15, 0),
+        device="cuda",
+        train_every=32,
+        replay_capacity=2_000_000,
+        prefill_steps=32_000,
+        eval_every=200_000,
+        eval_envs=10,
+        eval_frictions=(0.2, 0.3, 0.4, 0.5, 0.6),
+    ),
+}
+
+
+def preset(name: str) -> TrainConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]

@@ -1,0 +1,134 @@
+"""The training loop: collect experience from a batched env into replay, and every `train_every`
+env steps update the agent on replayed sequences. It works on any env with PushEnv's contract
+(`reset()`, `step(action)`, `obs_space`, flags, NEXT_STEP autoreset) and any agent with Dreamer's
+(`act`, `train_step`).
+
+Read top to bottom: `Trainer.collect` is one env step for every env, `Trainer.run` alternates
+collection and updates until a step count, a wall-clock deadline or a stop request.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import torch
+
+from aerialpush.agent.replay import SequenceReplay
+
+ActionSource = Callable[[dict[str, torch.Tensor]], torch.Tensor]
+
+
+@dataclass
+class Counters:
+    """Progress of a run; saved in every checkpoint."""
+
+    env_steps: int = 0  # summed over envs, prefill included
+    updates: int = 0
+    episodes: int = 0
+    seconds: float = 0.0  # wall-clock time spent in `run`, across resumes
+
+
+@dataclass
+class EpisodeStats:
+    """Per-env running sums; a finished episode's return and goal count go to `finished`."""
+
+    num_envs: int
+    returns: torch.Tensor = field(init=False)
+    finished: list[dict[str, float]] = field(default_factory=list)
+
+    def __post_init__(self):
+        self.returns = torch.zeros(self.num_envs)
+
+    def record(self, obs: dict[str, torch.Tensor]) -> None:
+        first = obs["is_first"].bool()
+        self.returns = torch.where(first, 0.0, self.returns + obs["reward"].float())
+        for i in torch.nonzero(obs["is_last"].bool()).flatten().tolist():
+            episode = {"return": float(self.returns[i])}
+            if "log/goals_completed" in obs:
+                episode["goals"] = float(obs["log/goals_completed"][i])
+            self.finished.append(episode)
+
+    def pop(self) -> list[dict[str, float]]:
+        out, self.finished = self.finished, []
+        return out
+
+
+class Trainer:
+    """Owns the env's current observation, the replay and the counters.
+
+    replay_keys: the observation entries stored (the agent's inputs and the flags); each replay
+    step is (o_t, a_{t-1}) with a zero action on `is_first` steps.
+    """
+
+    def __init__(
+        self,
+        env,
+        agent,
+        replay: SequenceReplay,
+        batch: int,
+        seq_len: int,
+        train_every: int,
+        generator: torch.Generator | None = None,
+    ):
+        self.env, self.agent, self.replay = env, agent, replay
+        self.batch, self.seq_len, self.train_every = batch, seq_len, train_every
+        self.generator = generator
+        self.counters = Counters()
+        self.stats = EpisodeStats(env.num_envs)
+        self.obs = env.reset()
+        self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
+        self.update_credit = 0.0  # env steps collected but not yet paid for with updates
+        self.last_metrics: dict[str, float] = {}
+
+    def collect(self, source: ActionSource | None = None) -> None:
+        """Store the current observation, act (with the agent unless `source` is given), step."""
+        self.replay.add(
+            {
+                **{k: self.obs[k] for k in self.replay.data if k != "action"},
+                "action": self.prev_action,
+            }
+        )
+        action = self.agent.act(self.obs) if source is None else source(self.obs)
+        self.obs = self.env.step(action)
+        # the action that led to each new observation (zero where the env was reset)
+        self.prev_action = torch.where(self.obs["is_first"][:, None].bool(), 0.0, action)
+        self.stats.record(self.obs)
+        self.counters.env_steps += self.env.num_envs
+        self.counters.episodes += int(self.obs["is_last"].sum())
+
+    def prefill(self, steps: int, source: ActionSource) -> None:
+        """Collect `steps` env steps (summed over envs) with another policy, no updates."""
+        while self.counters.env_steps < steps:
+            self.collect(source)
+
+    def update(self) -> dict[str, float]:
+        batch = self.replay.sample(self.batch, self.seq_len, self.generator)
+        self.last_metrics = self.agent.train_step(batch)
+        self.counters.updates += 1
+        return self.last_metrics
+
+    def run(
+        self,
+        total_steps: int,
+        deadline: float = math.inf,
+        on_tick: Callable[[Trainer], None] | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
+    ) -> None:
+        """Collect with the agent and update once per `train_every` env steps until
+        `total_steps` env steps, the monotonic-clock `deadline`, or `should_stop()`."""
+        while self.counters.env_steps < total_steps and not should_stop():
+            if time.monotonic() >= deadline:
+                break
+            start = time.monotonic()
+            self.collect()
+            self.update_credit += self.env.num_envs / self.train_every
+            if self.replay.count >= self.seq_len:
+                while self.update_credit >= 1.0:
+                    self.update()
+                    self.update_credit -= 1.0
+            self.counters.seconds += time.monotonic() - start
+            if on_tick is not None:
+                on_tick(self)
