@@ -24,6 +24,15 @@ def _root() -> None:
     """aerialpush: a caged quadrotor with an arm pushes a cube to goals on a table."""
 
 
+def _policy_source(policy: str | None, checkpoint: Path | None, seed: int):
+    """A built-in policy or a checkpoint (not both); ValueError naming a bad one."""
+    from aerialpush.policies import policy_source
+
+    if policy is not None and checkpoint is not None:
+        raise ValueError("give either --policy or --checkpoint, not both")
+    return policy_source(policy, checkpoint, seed)
+
+
 def _parse_prefill(text: str) -> tuple[str, int]:
     """`scripted:STEPS` or `random:STEPS` -> (policy, env steps)."""
     name, _, steps = text.partition(":")
@@ -102,9 +111,13 @@ def train(
             typer.echo(f"  {key}: {value:.2f}")
 
 
+CHECKPOINT_HELP = "a trained agent: checkpoint file or run directory (from `aerialpush train`)"
+
+
 @app.command("eval")
 def eval_command(
-    policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),
+    policy: str = typer.Option(None, help="built-in policy: scripted | random | zero (default)"),
+    checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
     task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
     friction: str = typer.Option("0.2,0.3,0.4,0.5,0.6", help="comma-separated object-table mu"),
     envs: int = typer.Option(100, help="envs per friction value"),
@@ -116,19 +129,13 @@ def eval_command(
     from rich.console import Console
     from rich.table import Table
 
-    from aerialpush.evaluate import (
-        EvalConfig,
-        check_writable,
-        evaluate,
-        parse_frictions,
-        results_table_rows,
-    )
-    from aerialpush.policies import builtin_policy, check_policy
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.evaluate import EvalConfig, evaluate, parse_frictions, results_table_rows
 
     try:
-        check_policy(policy)
+        source = _policy_source(policy, checkpoint, seed)
         config = EvalConfig(
-            policy=policy,
+            policy=source.label,
             tasks=tuple(task) if task else ("alternating", "random"),
             frictions=parse_frictions(friction),
             envs=envs,
@@ -139,11 +146,9 @@ def eval_command(
             check_writable(out)
     except ValueError as e:
         _fail(str(e))
-    result = evaluate(
-        config, lambda env: builtin_policy(policy, env, seed), show_progress=sys.stderr.isatty()
-    )
+    result = evaluate(config, source.make, show_progress=sys.stderr.isatty())
     table = Table(
-        title=f"goals per {seconds:g} s episode, policy {policy}, {envs} envs per friction"
+        title=f"goals per {seconds:g} s episode, policy {source.label}, {envs} envs per friction"
     )
     for col in ("task", "friction", "mean", "std"):
         table.add_column(col, justify="right")
@@ -151,7 +156,7 @@ def eval_command(
         table.add_row(*row)
     Console().print(table)
     if out is not None:
-        from aerialpush.evaluate import write_json_atomic
+        from aerialpush.atomic_io import write_json_atomic
 
         write_json_atomic(out, result)
         typer.echo(f"results: {out}")
@@ -161,6 +166,7 @@ def eval_command(
 def sweep(
     friction: str = typer.Option("0.2:0.6:0.1", help="lo:hi:step (inclusive) or a comma list"),
     policy: list[str] = typer.Option(None, help="built-in policy (repeatable; default scripted)"),
+    checkpoint: list[Path] = typer.Option(None, help=CHECKPOINT_HELP + " (repeatable)"),
     task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
     envs: int = typer.Option(100, help="envs per friction value"),
     seconds: float = typer.Option(100.0, help="episode length (s)"),
@@ -169,24 +175,24 @@ def sweep(
 ) -> None:
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
     from aerialpush.evaluate import EvalConfig, evaluate
-    from aerialpush.policies import builtin_policy, check_policy
+    from aerialpush.policies import policy_source
     from aerialpush.sweep import parse_friction_spec, write_sweep
 
-    policies = list(policy) if policy else ["scripted"]
     try:
-        for name in policies:
-            check_policy(name)
+        sources = [policy_source(None, path) for path in checkpoint or []]
+        names = list(policy) if policy else ([] if sources else ["scripted"])
+        sources += [policy_source(name, None, seed) for name in names]
         frictions = parse_friction_spec(friction)
         configs = {
-            name: EvalConfig(
-                policy=name,
+            source.label: EvalConfig(
+                policy=source.label,
                 tasks=tuple(task) if task else ("alternating", "random"),
                 frictions=frictions,
                 envs=envs,
                 seconds=seconds,
                 seed=seed,
             )
-            for name in policies
+            for source in sources
         }
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out} exists and is not a directory")
@@ -195,16 +201,12 @@ def sweep(
     except ValueError as e:
         _fail(str(e))
     cells = []
-    for name, config in configs.items():
-        result = evaluate(
-            config,
-            lambda env, name=name: builtin_policy(name, env, seed),
-            show_progress=sys.stderr.isatty(),
-        )
-        cells += [{"policy": name, **row} for row in result["results"]]
+    for source in sources:
+        result = evaluate(configs[source.label], source.make, show_progress=sys.stderr.isatty())
+        cells += [{"policy": source.label, **row} for row in result["results"]]
     out.mkdir(exist_ok=True)
     common = {k: v for k, v in result["config"].items() if k != "policy"}
-    paths = write_sweep(out, cells, {**common, "policies": policies})
+    paths = write_sweep(out, cells, {**common, "policies": [s.label for s in sources]})
     for row in cells:
         typer.echo(
             f"{row['policy']:>9} {row['task']:>11} mu={row['friction']:.2f} goals {row['completions_mean']:.2f} +- {row['completions_std']:.2f}"
@@ -214,7 +216,8 @@ def sweep(
 
 @app.command()
 def render(
-    policy: str = typer.Option("scripted", help="built-in policy: scripted | random | zero"),
+    policy: str = typer.Option(None, help="built-in policy: scripted (default) | random | zero"),
+    checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
     task: str = typer.Option("alternating", help="alternating | random"),
     friction: float = typer.Option(0.4, help="object-table mu, in [0, 2]"),
     seconds: float = typer.Option(30.0, help="episode length (s)"),
@@ -224,12 +227,11 @@ def render(
     height: int = typer.Option(360, help="frame height (px), at least 360"),
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
+    from aerialpush.atomic_io import check_writable
     from aerialpush.config import TASKS
-    from aerialpush.evaluate import check_writable
-    from aerialpush.policies import check_policy
 
     try:
-        check_policy(policy)
+        source = _policy_source(policy, checkpoint, seed)
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
         if not 0.0 <= friction <= 2.0:
@@ -247,7 +249,15 @@ def render(
 
     view = ViewConfig(width=width, height=height)
     info = render_episode(
-        out, policy, task, friction, seconds, seed, view, show_progress=sys.stderr.isatty()
+        out,
+        source.make,
+        task,
+        friction,
+        seconds,
+        seed,
+        view,
+        show_progress=sys.stderr.isatty(),
+        depth_size=source.depth_size,
     )
     typer.echo(
         f"wrote {out}: {info['frames']} frames, {info['goals']} goals, return {info['return']:.0f}"

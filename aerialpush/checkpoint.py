@@ -11,11 +11,22 @@ from pathlib import Path
 
 import torch
 
-from aerialpush.evaluate import write_atomic
+from aerialpush.atomic_io import write_atomic
 
 FORMAT = "aerialpush-checkpoint"
 VERSION = 1
 LATEST = "latest.pt"
+
+
+def space_to_json(space: dict) -> dict:
+    """{name: (shape, torch dtype)} -> {name: [shape list, dtype name]} (checkpoint-safe)."""
+    return {
+        k: [list(shape), str(dtype).removeprefix("torch.")] for k, (shape, dtype) in space.items()
+    }
+
+
+def space_from_json(data: dict) -> dict:
+    return {k: (tuple(shape), getattr(torch, dtype)) for k, (shape, dtype) in data.items()}
 
 
 class CheckpointError(ValueError):
@@ -59,3 +70,21 @@ def load_checkpoint(path: Path, map_location: str = "cpu") -> dict:
             f"{str(path)!r} has checkpoint version {payload.get('version')!r}; expected {VERSION}"
         )
     return payload
+
+
+def load_agent(path: Path, device: str = "cpu"):
+    """(Dreamer with the checkpoint's weights, its TrainConfig) from a checkpoint file or run
+    directory."""
+    from aerialpush.agent.dreamer import Dreamer
+    from aerialpush.config_io import from_dict
+    from aerialpush.train_config import TrainConfig
+
+    payload = load_checkpoint(path, map_location=device)
+    try:
+        config = from_dict(TrainConfig, payload["config"])
+        obs_space = space_from_json(payload["obs_space"])
+        agent = Dreamer(obs_space, int(payload["action_dim"]), 1, config.agent, device)
+        agent.load_state_dict(payload["agent"], optimizers=False)
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{str(path)!r} is a damaged checkpoint ({e})") from None
+    return agent, config

@@ -6,13 +6,9 @@ plays exactly one episode (a terminated env's count stops at its termination).
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -122,39 +118,6 @@ def evaluate(
         for task in config.tasks:
             rows += evaluate_task(task, config, make_policy, progress)
     return {"results": rows, "config": asdict(config)}
-
-
-def check_writable(path: Path) -> None:
-    """Raise ValueError naming the problem if `path` cannot be written (checked before a run)."""
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ValueError(f"directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ValueError(f"directory {parent} is not writable")
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory")
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write through a temporary file in the same directory and a rename: a reader never sees
-    half a file, and a failed write leaves nothing behind."""
-    fd, tmp = tempfile.mkstemp(
-        dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_json_atomic(path: Path, payload: dict) -> None:
-    write_atomic(path, json.dumps(payload, indent=2).encode())
 
 
 def parse_frictions(text: str) -> tuple[float, ...]:

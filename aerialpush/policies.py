@@ -1,4 +1,5 @@
-"""Built-in policies for evaluation and rendering: `scripted`, `random`, `zero`.
+"""Policies for evaluation and rendering: the built-ins `scripted`, `random`, `zero`, and a
+trained agent from a checkpoint.
 
 A policy maps the env's observation (and, for the privileged scripted controller, the env itself)
 to actions [N, 4] in [-1, 1]; `reset(mask)` is called with `is_first` every step.
@@ -6,6 +7,9 @@ to actions [N, 4] in [-1, 1]; `reset(mask)` is called with `is_first` every step
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import torch
@@ -101,3 +105,32 @@ def builtin_policy(name: str, env: PushEnv, seed: int = 0) -> Policy:
     if name == "random":
         return RandomPolicy(env, seed)
     return ZeroPolicy(env)
+
+
+@dataclass(frozen=True)
+class PolicySource:
+    """A resolved policy: a label for tables and plots, a factory for a given env, and the depth
+    image size it needs (a checkpoint's agent sees the images it was trained on)."""
+
+    label: str
+    make: Callable[[PushEnv], Policy]
+    depth_size: int = 64
+
+
+def policy_source(
+    policy: str | None, checkpoint: Path | None, seed: int = 0, device: str = "cpu"
+) -> PolicySource:
+    """A built-in policy by name or a trained agent from a checkpoint file (or run directory);
+    ValueError (CheckpointError for a bad file) naming the problem."""
+    if checkpoint is not None:
+        from aerialpush.checkpoint import load_agent
+
+        agent, config = load_agent(checkpoint, device)
+        return PolicySource(
+            label=str(checkpoint),
+            make=lambda env: AgentPolicy(agent, env, config.env),
+            depth_size=config.env.depth_size,
+        )
+    name = policy or "scripted"
+    check_policy(name)
+    return PolicySource(label=name, make=lambda env: builtin_policy(name, env, seed))

@@ -15,7 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aerialpush.evaluate import parse_frictions, write_atomic  # noqa: E402
+from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.evaluate import parse_frictions  # noqa: E402
 
 
 def parse_friction_spec(text: str) -> tuple[float, ...]:

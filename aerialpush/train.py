@@ -20,26 +20,17 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from aerialpush.agent.dreamer import Dreamer
 from aerialpush.agent.replay import SequenceReplay
-from aerialpush.checkpoint import LATEST, load_checkpoint, save_checkpoint
+from aerialpush.atomic_io import write_atomic, write_json_atomic
+from aerialpush.checkpoint import LATEST, load_checkpoint, save_checkpoint, space_to_json
 from aerialpush.config_io import from_dict, to_dict
 from aerialpush.env import PushEnv
-from aerialpush.evaluate import EvalConfig, evaluate_task, write_atomic, write_json_atomic
+from aerialpush.evaluate import EvalConfig, evaluate_task
 from aerialpush.policies import AgentPolicy, ScriptedPolicy
 from aerialpush.run_log import RunLog
 from aerialpush.train_config import TrainConfig
 from aerialpush.trainer import Counters, Trainer
 
 REPLAY = "replay.pt"
-
-
-def space_to_json(space: dict) -> dict:
-    return {
-        k: [list(shape), str(dtype).removeprefix("torch.")] for k, (shape, dtype) in space.items()
-    }
-
-
-def space_from_json(data: dict) -> dict:
-    return {k: (tuple(shape), getattr(torch, dtype)) for k, (shape, dtype) in data.items()}
 
 
 def replay_spec(obs_space: dict) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from rich.progress import Progress
 from aerialpush.config import EnvConfig
 from aerialpush.env import PushEnv
 from aerialpush.kernels.shaded import render_shaded
-from aerialpush.policies import builtin_policy
+from aerialpush.policies import Policy
 from aerialpush.task import quat_to_matrix
 
 PURPLE = (200, 40, 160)  # BGR
@@ -79,15 +80,17 @@ class Projector:
 
 def render_episode(
     out: Path,
-    policy: str = "scripted",
+    make_policy: Callable[[PushEnv], Policy],
     task: str = "alternating",
     friction: float = 0.4,
     seconds: float = 30.0,
     seed: int = 12345,
     view: ViewConfig | None = None,
     show_progress: bool = True,
+    depth_size: int = 64,
 ) -> dict:
-    """Run one episode of a built-in policy and write it to `out` (MP4, written atomically)."""
+    """Run one episode of the policy `make_policy(env)` and write it to `out` (MP4, written
+    atomically). depth_size: px of the depth image (the inset, and the agent's input)."""
     view = view or ViewConfig()
     env = PushEnv(
         EnvConfig(
@@ -95,12 +98,13 @@ def render_episode(
             task=task,
             friction=friction,
             depth=True,
+            depth_size=depth_size,
             eval_mode=True,
             seed=seed,
             episode_seconds=seconds,
         )
     )
-    agent = builtin_policy(policy, env, seed)
+    agent = make_policy(env)
     pose = look_at_pose(view.camera_position, view.look_at)
     project = Projector(pose, view.width, view.height, view.hfov_deg)
     poses = torch.tensor(pose, dtype=env.sim.dtype).expand(1, 7).contiguous()
