@@ -42,17 +42,27 @@ def replay_spec(obs_space: dict) -> dict:
 
 
 class ScriptedPrefill:
-    """The privileged scripted pusher with Gaussian action noise: shows the world model pushes
-    and completions from the first update on."""
+    """The privileged scripted pusher: shows the world model pushes and completions from the
+    first update on. A fraction of the envs (spread over the batch, so over the friction spread)
+    adds Gaussian action noise for variety; noise on every env would ruin the pushes (0.1 on all
+    envs: ~1.5 goals per episode instead of ~6 in training mode)."""
 
-    def __init__(self, env: PushEnv, noise: float, generator: torch.Generator):
-        self.env, self.noise, self.generator = env, noise, generator
+    def __init__(
+        self, env: PushEnv, noise: float, noisy_fraction: float, generator: torch.Generator
+    ):
+        self.env, self.generator = env, generator
         self.policy = ScriptedPolicy(env)
+        n = env.num_envs
+        noisy = torch.zeros(n)
+        count = round(noisy_fraction * n)
+        if count:
+            noisy[torch.linspace(n - 1, 0, count).round().long()] = 1.0
+        self.noise_std = (noise * noisy)[:, None]  # [N, 1]
 
     def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         self.policy.reset(obs["is_first"])
         action = self.policy.act(obs, self.env)
-        noise = torch.randn(action.shape, generator=self.generator) * self.noise
+        noise = torch.randn(action.shape, generator=self.generator) * self.noise_std
         return (action + noise).clamp(-1.0, 1.0)
 
 
@@ -142,7 +152,9 @@ def train(
 
     if trainer.counters.env_steps < config.prefill_steps:
         if config.prefill_policy == "scripted":
-            source = ScriptedPrefill(env, config.prefill_action_noise, generator)
+            source = ScriptedPrefill(
+                env, config.prefill_action_noise, config.prefill_noisy_fraction, generator
+            )
         else:
 
             def source(obs: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -34,7 +34,8 @@ class TrainConfig:
     replay_capacity: int = 1_000_000  # env steps kept (oldest dropped)
     prefill_policy: str = "random"  # "random" | "scripted" (privileged controller, SPEC 9 baseline)
     prefill_steps: int = 2_048  # env steps collected with the prefill policy before any update
-    prefill_action_noise: float = 0.3  # std of Gaussian noise added to scripted prefill actions
+    prefill_action_noise: float = 0.3  # std of Gaussian noise on scripted prefill actions
+    prefill_noisy_fraction: float = 0.25  # of the envs, that get that noise (the rest: none)
     log_every: float = 30.0  # s between metric records
     eval_every: int = 100_000  # env steps between evaluations; 0 = never
     eval_envs: int = 2  # per friction and task
