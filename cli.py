@@ -264,6 +264,26 @@ def render(
     )
 
 
+@app.command()
+def curves(
+    logdir: list[Path] = typer.Argument(..., help="run directories (each with metrics.jsonl)"),
+    out: Path = typer.Option(Path("learning_curve.png"), help="output PNG"),
+) -> None:
+    """Learning curves of training runs: return and goals per episode vs env steps and hours."""
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.learning_curve import plot_runs
+
+    try:
+        for d in logdir:
+            if not (d / "metrics.jsonl").is_file():
+                raise ValueError(f"{d} holds no metrics.jsonl (not a training run directory)")
+        check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    plot_runs(list(logdir), out)
+    typer.echo(f"wrote {out}")
+
+
 def main() -> None:
     app()
 

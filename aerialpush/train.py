@@ -163,8 +163,7 @@ def train(
         echo(f"prefill: {config.prefill_steps} env steps with the {config.prefill_policy} policy")
         trainer.prefill(config.prefill_steps, source)
         prefill_episodes = trainer.stats.pop()
-        if prefill_episodes:
-            log.write(trainer.counters.env_steps, _episode_metrics(prefill_episodes, "prefill"))
+        log.write(trainer.counters.env_steps, _episode_metrics(prefill_episodes, "prefill"))
 
     stop_requested = False
 
@@ -214,7 +213,7 @@ def train(
                 )
                 log.write(t.counters.env_steps, metrics)
                 info = f"{rate:.1f} upd/s"
-                if episodes:
+                if "train/return" in metrics:
                     info += f" | return {metrics['train/return']:.0f}"
                     if "train/goals" in metrics:
                         info += f" | goals {metrics['train/goals']:.2f}"
@@ -258,7 +257,7 @@ def train(
 
 def _episode_metrics(episodes: list[dict[str, float]], prefix: str) -> dict[str, float]:
     if not episodes:
-        return {}
+        return {f"{prefix}/episodes": 0}
     out = {f"{prefix}/return": sum(e["return"] for e in episodes) / len(episodes)}
     goals = [e["goals"] for e in episodes if "goals" in e]
     if goals:

@@ -1,0 +1,69 @@
+"""Learning curves of one or more training runs (from their `metrics.jsonl`): training episode
+return and goals per episode, and the periodic evaluation's goals per episode per task, against
+env steps and against wall-clock hours."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.run_log import read_metrics  # noqa: E402
+
+PANELS = (
+    ("train/return", "training episode return"),
+    ("train/goals", "training goals per episode"),
+    ("eval/*/goals", "evaluation goals per episode (greedy)"),
+)
+
+
+def _series(records: list[dict], key: str, x_key: str) -> tuple[list[float], list[float]]:
+    xs, ys = [], []
+    hours = 0.0
+    for r in records:
+        hours = r.get("hours", hours)  # every record after the prefill carries the run's hours
+        x = r["env_steps"] if x_key == "env_steps" else hours
+        if r.get(key) is not None:
+            xs.append(x)
+            ys.append(r[key])
+    return xs, ys
+
+
+def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -> None:
+    """Write a PNG with one row per x axis (env steps, hours) and one column per panel."""
+    labels = labels or [Path(d).name for d in logdirs]
+    runs = [read_metrics(Path(d) / "metrics.jsonl") for d in logdirs]
+    fig, axes = plt.subplots(2, len(PANELS), figsize=(5.0 * len(PANELS), 7.0), squeeze=False)
+    for row, (x_key, x_label) in enumerate(
+        (("env_steps", "env steps"), ("hours", "wall-clock hours"))
+    ):
+        for col, (key, title) in enumerate(PANELS):
+            ax = axes[row][col]
+            for label, records in zip(labels, runs, strict=True):
+                keys = (
+                    [key]
+                    if "*" not in key
+                    else [key.replace("*", task) for task in ("alternating", "random")]
+                )
+                for k in keys:
+                    xs, ys = _series(records, k, x_key)
+                    if xs:
+                        suffix = f" {k.split('/')[1]}" if "*" in key else ""
+                        ax.plot(
+                            xs, ys, marker="o" if "eval" in k else None, ms=3, label=label + suffix
+                        )
+            ax.set_title(title)
+            ax.set_xlabel(x_label)
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    plt.close(fig)
+    write_atomic(Path(out), buffer.getvalue())

@@ -1,0 +1,145 @@
+"""Training speed per preset: the time of one update (world model, then actor + critic), env
+steps per second while training (collection + updates at the preset's train ratio), and the
+peak resident memory. Each preset runs in its own process (a clean peak-memory reading).
+
+    python bench/train_speed.py                 # all presets, writes bench/results/train_speed.{json,md}
+    python bench/train_speed.py --preset cpu    # one preset, prints its JSON line
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def measure(preset_name: str, updates: int, device: str) -> dict:
+    import torch
+
+    import aerialpush as ap
+    from aerialpush.agent.dreamer import Dreamer
+    from aerialpush.agent.replay import SequenceReplay
+    from aerialpush.train import replay_spec
+    from aerialpush.train_config import preset
+    from aerialpush.trainer import Trainer
+
+    config = preset(preset_name).replace(device=device)
+    env = ap.PushEnv(config.env)
+    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, device)
+    replay = SequenceReplay(
+        replay_spec(env.obs_space), env.action_dim, env.num_envs, 4 * config.seq_len
+    )
+    trainer = Trainer(env, agent, replay, config.batch, config.seq_len, config.train_every)
+    trainer.prefill(
+        env.num_envs * config.seq_len * 2, lambda obs: torch.rand(env.num_envs, 4) * 2 - 1
+    )
+
+    def sync():
+        if device == "cuda":
+            torch.cuda.synchronize()
+
+    batch = {k: v.to(device) for k, v in replay.sample(config.batch, config.seq_len).items()}
+    wm_times, ac_times = [], []
+    for k in range(updates + 2):  # two warm-up updates
+        sync()
+        start = time.perf_counter()
+        loss, posts, _ = agent.world_model.loss(batch)
+        agent.model_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        agent.model_opt.step()
+        sync()
+        mid = time.perf_counter()
+        actor_loss, critic_loss, _ = agent.behavior.loss(agent.world_model, posts)
+        actor_loss.backward(inputs=list(agent.behavior.actor.parameters()))
+        critic_loss.backward(inputs=list(agent.behavior.critic.parameters()))
+        agent.actor_opt.step()
+        agent.critic_opt.step()
+        sync()
+        if k >= 2:
+            wm_times.append(mid - start)
+            ac_times.append(time.perf_counter() - mid)
+    wm, ac = sum(wm_times) / updates, sum(ac_times) / updates
+
+    # collection + updates at the preset's ratio, through the real training loop
+    steps = max(config.train_every * updates, env.num_envs * 4)
+    start_steps, start_updates = trainer.counters.env_steps, trainer.counters.updates
+    start = time.perf_counter()
+    trainer.run(start_steps + steps)
+    elapsed = time.perf_counter() - start
+    params = sum(p.numel() for p in agent.world_model.parameters()) + sum(
+        p.numel() for p in agent.behavior.parameters()
+    )
+    return {
+        "preset": preset_name,
+        "device": device,
+        "envs": env.num_envs,
+        "depth": config.env.depth,
+        "parameters": params,
+        "batch": f"{config.batch}x{config.seq_len}",
+        "update_s": wm + ac,
+        "world_model_s": wm,
+        "actor_critic_s": ac,
+        "train_env_steps_per_s": (trainer.counters.env_steps - start_steps) / elapsed,
+        "train_updates_per_s": (trainer.counters.updates - start_updates) / elapsed,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", help="measure one preset in this process")
+    parser.add_argument("--updates", type=int, default=0, help="timed updates (0: per preset)")
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    if args.preset:
+        print(json.dumps(measure(args.preset, args.updates or 10, args.device)))
+        return
+    rows = []
+    for name, updates in (("debug", 20), ("cpu", 20), ("paper", 3)):
+        out = subprocess.run(
+            [
+                sys.executable,
+                __file__,
+                "--preset",
+                name,
+                "--updates",
+                str(updates),
+                "--device",
+                args.device,
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(rows[-1], flush=True)
+    machine = f"{platform.machine()}, {platform.processor() or 'cpu'}, torch threads default"
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "train_speed.json").write_text(
+        json.dumps({"machine": machine, "rows": rows}, indent=2)
+    )
+    lines = [
+        "| preset | device | envs | depth | parameters | batch | update (s) | world model (s) "
+        "| actor+critic (s) | env steps/s training | peak RSS (MiB) |",
+        "|---|---|---:|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['preset']} | {r['device']} | {r['envs']} | {'64x64' if r['depth'] else 'no'} "
+            f"| {r['parameters'] / 1e6:.2f} M | {r['batch']} | {r['update_s']:.3f} "
+            f"| {r['world_model_s']:.3f} | {r['actor_critic_s']:.3f} "
+            f"| {r['train_env_steps_per_s']:.0f} | {r['peak_rss_mib']:.0f} |"
+        )
+    (RESULTS / "train_speed.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
