@@ -56,6 +56,11 @@ class EpisodeStats:
         return out
 
 
+def _to_cpu(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Replay and statistics live on the CPU whatever device the env runs on."""
+    return {k: v.cpu() for k, v in obs.items()}
+
+
 class Trainer:
     """Owns the env's current observation, the replay and the counters.
 
@@ -78,7 +83,7 @@ class Trainer:
         self.generator = generator
         self.counters = Counters()
         self.stats = EpisodeStats(env.num_envs)
-        self.obs = env.reset()
+        self.obs = _to_cpu(env.reset())
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
         self.last_metrics: dict[str, float] = {}
@@ -92,9 +97,9 @@ class Trainer:
             }
         )
         action = self.agent.act(self.obs) if source is None else source(self.obs)
-        self.obs = self.env.step(action)
+        self.obs = _to_cpu(self.env.step(action))
         # the action that led to each new observation (zero where the env was reset)
-        self.prev_action = torch.where(self.obs["is_first"][:, None].bool(), 0.0, action)
+        self.prev_action = torch.where(self.obs["is_first"][:, None].bool(), 0.0, action.cpu())
         self.stats.record(self.obs)
         self.counters.env_steps += self.env.num_envs
         self.counters.episodes += int(self.obs["is_last"].sum())

@@ -1,9 +1,13 @@
 """Training speed per preset: the time of one update (world model, then actor + critic), env
 steps per second while training (collection + updates at the preset's train ratio), and the
-peak resident memory. Each preset runs in its own process (a clean peak-memory reading).
+peak resident memory. Each case runs in its own process (a clean peak-memory reading).
 
-    python bench/train_speed.py                 # all presets, writes bench/results/train_speed.{json,md}
-    python bench/train_speed.py --preset cpu    # one preset, prints its JSON line
+Besides the presets, `size1m-*` cases measure the reference point of the issue: a size1m-like
+model (deter 512, hidden 64, 32x4 latents, units 64), batch 16 x 64, imagination horizon 15 from
+all 1024 states, with either actor gradient, state only or with 64x64 depth.
+
+    python bench/train_speed.py               # every case, writes bench/results/train_speed.{json,md}
+    python bench/train_speed.py --case cpu    # one case, prints its JSON line
 """
 
 from __future__ import annotations
@@ -20,17 +24,43 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def measure(preset_name: str, updates: int, device: str) -> dict:
+SIZE1M = [
+    "agent.world_model.rssm.deter=512",
+    "agent.world_model.rssm.hidden=64",
+    "agent.world_model.rssm.classes=4",
+    "agent.world_model.units=64",
+    "agent.behavior.units=64",
+    "agent.behavior.imagine_starts=0",
+    "env.num_envs=16",
+    "train_every=16",
+]
+CASES: dict[str, tuple[str, list[str]]] = {
+    "debug": ("debug", []),
+    "cpu": ("cpu", []),
+    "paper": ("paper", []),
+    "size1m-state-dynamics": ("cpu", SIZE1M),
+    "size1m-state-reinforce": ("cpu", [*SIZE1M, "agent.behavior.actor_grad=reinforce"]),
+    "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true"]),
+    "size1m-depth-reinforce": (
+        "cpu",
+        [*SIZE1M, "env.depth=true", "agent.behavior.actor_grad=reinforce"],
+    ),
+}
+
+
+def measure(case: str, updates: int, device: str) -> dict:
     import torch
 
     import aerialpush as ap
     from aerialpush.agent.dreamer import Dreamer
     from aerialpush.agent.replay import SequenceReplay
+    from aerialpush.config_io import apply_overrides
     from aerialpush.train import replay_spec
     from aerialpush.train_config import preset
     from aerialpush.trainer import Trainer
 
-    config = preset(preset_name).replace(device=device)
+    preset_name, overrides = CASES[case]
+    config = apply_overrides(preset(preset_name).replace(device=device), overrides)
     env = ap.PushEnv(config.env)
     agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, device)
     replay = SequenceReplay(
@@ -77,7 +107,7 @@ def measure(preset_name: str, updates: int, device: str) -> dict:
         p.numel() for p in agent.behavior.parameters()
     )
     return {
-        "preset": preset_name,
+        "case": case,
         "device": device,
         "envs": env.num_envs,
         "depth": config.env.depth,
@@ -94,7 +124,7 @@ def measure(preset_name: str, updates: int, device: str) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", help="measure one preset in this process")
+    parser.add_argument("--case", choices=sorted(CASES), help="measure one case in this process")
     parser.add_argument("--updates", type=int, default=0, help="timed updates (0: per preset)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
@@ -126,13 +156,13 @@ def main() -> None:
         json.dumps({"machine": machine, "rows": rows}, indent=2)
     )
     lines = [
-        "| preset | device | envs | depth | parameters | batch | update (s) | world model (s) "
+        "| case | device | envs | depth | parameters | batch | update (s) | world model (s) "
         "| actor+critic (s) | env steps/s training | peak RSS (MiB) |",
         "|---|---|---:|---|---:|---|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['preset']} | {r['device']} | {r['envs']} | {'64x64' if r['depth'] else 'no'} "
+            f"| {r['case']} | {r['device']} | {r['envs']} | {'64x64' if r['depth'] else 'no'} "
             f"| {r['parameters'] / 1e6:.2f} M | {r['batch']} | {r['update_s']:.3f} "
             f"| {r['world_model_s']:.3f} | {r['actor_critic_s']:.3f} "
             f"| {r['train_env_steps_per_s']:.0f} | {r['peak_rss_mib']:.0f} |"
