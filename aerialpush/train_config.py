@@ -106,11 +106,12 @@ PRESETS: dict[str, TrainConfig] = {
         checkpoint_every=60.0,
     ),
     # learns on a 2-core CPU: state only, a size-1m-class model, imagination from the last 16
-    # states of each sequence (4x cheaper than from all 64)
+    # states of each sequence (4x cheaper than from all 64), terminations treated like time
+    # limits (with them, the first 15 minutes of training converged on crashing at once)
     "cpu": TrainConfig(
         preset="cpu",
         env=EnvConfig(num_envs=16, depth=False),
-        agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, **_FAST_LR),
+        agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, terminations=False, **_FAST_LR),
         hours=2.0,
         prefill_policy="scripted",
         prefill_steps=64_000,

@@ -89,6 +89,10 @@ def test_unimix_and_straight_through():
     ) <= {0.0, 1.0}
     (sample * torch.tensor([1.0, 2.0, 3.0])).sum().backward()
     assert p.grad.tolist() == [[1.0, 2.0, 3.0]]
+    many = straight_through_sample(
+        torch.tensor([0.2, 0.3, 0.5]).expand(40_000, 3), torch.Generator().manual_seed(1)
+    )
+    assert many.mean(0).tolist() == pytest.approx([0.2, 0.3, 0.5], abs=0.01)
 
 
 def test_bounded_normal_action():

@@ -64,11 +64,15 @@ def unimix_probs(logits: torch.Tensor, unimix: float = 0.01) -> torch.Tensor:
 def straight_through_sample(
     probs: torch.Tensor, generator: torch.Generator | None = None
 ) -> torch.Tensor:
-    """One-hot sample of [..., K] probabilities whose gradient is that of the probabilities."""
-    flat = probs.reshape(-1, probs.shape[-1])
-    index = torch.multinomial(flat, 1, generator=generator).reshape(probs.shape[:-1])
+    """One-hot sample of [..., K] probabilities whose gradient is that of the probabilities.
+
+    Gumbel-max: argmax(log p + G) with G ~ Gumbel(0, 1) is distributed as p (one fused pass;
+    several times faster than torch.multinomial on many small rows)."""
+    uniform = torch.rand(probs.shape, generator=generator, device=probs.device, dtype=probs.dtype)
+    gumbel = -torch.log(-torch.log(uniform.clamp_min(1e-20)))
+    index = (probs.detach().log() + gumbel).argmax(-1)
     one_hot = F.one_hot(index, probs.shape[-1]).to(probs.dtype)
-    return one_hot + probs - probs.detach()
+    return one_hot + (probs - probs.detach())  # the value is exactly one-hot
 
 
 def categorical_kl(

@@ -24,6 +24,11 @@ class WorldModelConfig:
     dyn_scale: float = 0.5
     rep_scale: float = 0.1
     bins: int = 255
+    # False: the continue head learns 1 everywhere, so an episode's end by termination is treated
+    # like a time limit (the value of a crash state is its own running cost, not zero). With a
+    # task whose per-step rewards are negative until it pushes, true terminations make "end the
+    # episode" the best early policy; see README "The agent".
+    learn_terminations: bool = True
 
 
 class WorldModel(nn.Module):
@@ -111,7 +116,10 @@ class WorldModel(nn.Module):
             pred = self.img_decs[k](feat.reshape(-1, feat.shape[-1])).view(img.shape)
             losses[k] = ((pred - img) ** 2).sum((-3, -2, -1))
         losses["reward"] = self.two_hot.loss(self.reward_head(feat), batch["reward"])
-        cont_target = (~batch["is_terminal"]).float()
+        if self.config.learn_terminations:
+            cont_target = (~batch["is_terminal"]).float()
+        else:
+            cont_target = torch.ones_like(batch["reward"])
         losses["continue"] = F.binary_cross_entropy_with_logits(
             self.cont_head(feat)[..., 0], cont_target, reduction="none"
         )
