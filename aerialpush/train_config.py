@@ -67,13 +67,14 @@ class TrainConfig:
 
 
 def _agent(
-    deter, hidden, groups, classes, units, cnn_depth, horizon, starts, **lrs
+    deter, hidden, groups, classes, units, cnn_depth, horizon, starts, terminations=True, **lrs
 ) -> DreamerConfig:
     return DreamerConfig(
         world_model=WorldModelConfig(
             rssm=RSSMConfig(deter=deter, hidden=hidden, groups=groups, classes=classes),
             units=units,
             cnn_depth=cnn_depth,
+            learn_terminations=terminations,
         ),
         behavior=BehaviorConfig(units=units, horizon=horizon, imagine_starts=starts),
         **lrs,
