@@ -82,3 +82,32 @@ def test_world_model_loss_decreases_on_a_fixed_batch():
         loss.backward()
         opt.step()
     assert loss.item() < 0.7 * first.item()
+
+
+@pytest.mark.parametrize("learn_terminations", [True, False])
+def test_continue_target_follows_learn_terminations(learn_terminations):
+    from aerialpush.agent.rssm import RSSMConfig
+    from aerialpush.agent.world_model import WorldModel, WorldModelConfig
+
+    torch.manual_seed(0)
+    obs_space = {"state": ((3,), torch.float32), "reward": ((), torch.float32)}
+    cfg = WorldModelConfig(
+        rssm=RSSMConfig(deter=16, hidden=16, groups=2, classes=4),
+        units=16,
+        learn_terminations=learn_terminations,
+    )
+    wm = WorldModel(obs_space, action_dim=1, config=cfg)
+    T, B = 3, 2
+    batch = {
+        "state": torch.randn(T, B, 3),
+        "reward": torch.zeros(T, B),
+        "is_first": torch.zeros(T, B, dtype=torch.bool),
+        "is_terminal": torch.ones(T, B, dtype=torch.bool),  # every step a termination
+        "action": torch.zeros(T, B, 1),
+    }
+    torch.manual_seed(1)
+    _, posts, metrics = wm.loss(batch)
+    logits = wm.cont_head(wm.rssm.feat(posts))[..., 0]
+    target = torch.zeros(T, B) if learn_terminations else torch.ones(T, B)
+    expected = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
+    assert metrics["wm/continue"] == pytest.approx(expected.item(), rel=1e-5)
