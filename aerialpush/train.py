@@ -2,7 +2,8 @@
 evaluation, metrics (JSONL + TensorBoard), atomic checkpoints, resume and a clean Ctrl-C.
 
 A run directory holds `config.json` (the resolved TrainConfig), `metrics.jsonl`, TensorBoard
-events, `latest.pt` (agent + optimisers + counters) and `replay.pt` (the replay, for --resume).
+events, `latest.pt` (agent + optimisers + counters), `replay.pt` (the replay, for --resume) and
+`snapshots/step_<env steps>.pt` (the policy at each evaluation, weights only).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from aerialpush.train_config import TrainConfig
 from aerialpush.trainer import Counters, Trainer
 
 REPLAY = "replay.pt"
+SNAPSHOTS = "snapshots"
 
 
 def replay_spec(obs_space: dict) -> dict:
@@ -84,19 +86,37 @@ def evaluate_agent(agent: Dreamer, config: TrainConfig) -> dict[str, float]:
     return metrics
 
 
-def _save(logdir: Path, config: TrainConfig, agent: Dreamer, trainer: Trainer, obs_space) -> None:
-    replay = trainer.replay
-    buffer = io.BytesIO()
-    torch.save({"data": replay.data, "cursor": replay.cursor, "count": replay.count}, buffer)
-    write_atomic(logdir / REPLAY, buffer.getvalue())
+def _save(
+    path: Path, config: TrainConfig, agent: Dreamer, trainer: Trainer, obs_space, full: bool = True
+) -> None:
+    """A checkpoint at `path`; `full` adds the optimisers and writes the replay beside it."""
+    state = agent.state_dict()
+    if full:
+        replay = trainer.replay
+        buffer = io.BytesIO()
+        torch.save({"data": replay.data, "cursor": replay.cursor, "count": replay.count}, buffer)
+        write_atomic(path.parent / REPLAY, buffer.getvalue())
+    else:
+        state = {k: v for k, v in state.items() if not k.endswith("_opt")}
     save_checkpoint(
-        logdir / LATEST,
+        path,
         config=to_dict(config),
-        agent=agent.state_dict(),
+        agent=state,
         counters=asdict(trainer.counters),
         obs_space=space_to_json(obs_space),
         action_dim=agent.action_dim,
     )
+
+
+def _evaluate(logdir, config, agent, trainer, obs_space, log) -> dict[str, float]:
+    """Evaluate, log, and keep the policy as `snapshots/step_<env steps>.pt` (weights only), so
+    that SPEC 9's checkpoint selection (the first that completes a goal) can be made later."""
+    result = evaluate_agent(agent, config)
+    steps = trainer.counters.env_steps
+    log.write(steps, {**result, "hours": trainer.counters.seconds / 3600})
+    (logdir / SNAPSHOTS).mkdir(exist_ok=True)
+    _save(logdir / SNAPSHOTS / f"step_{steps:09d}.pt", config, agent, trainer, obs_space, False)
+    return result
 
 
 def load_run_config(logdir: Path) -> TrainConfig:
@@ -224,27 +244,23 @@ def train(
                 clock.update(log=now, updates=t.counters.updates)
             if t.counters.env_steps >= next_eval[0]:
                 next_eval[0] += config.eval_every
-                last_eval = evaluate_agent(agent, config)
-                log.write(t.counters.env_steps, {**last_eval, "hours": t.counters.seconds / 3600})
+                last_eval = _evaluate(logdir, config, agent, t, env.obs_space, log)
                 clock["eval_at"] = t.counters.env_steps
             if now - clock["checkpoint"] >= config.checkpoint_every:
-                _save(logdir, config, agent, t, env.obs_space)
+                _save(logdir / LATEST, config, agent, t, env.obs_space)
                 clock["checkpoint"] = now
 
         try:
             trainer.run(config.steps, deadline, on_tick, lambda: stop_requested)
         finally:
             signal.signal(signal.SIGINT, previous_handler)
-            _save(logdir, config, agent, trainer, env.obs_space)
+            _save(logdir / LATEST, config, agent, trainer, env.obs_space)
     if (
         not stop_requested
         and config.eval_every
         and clock.get("eval_at") != trainer.counters.env_steps
     ):
-        last_eval = evaluate_agent(agent, config)
-        log.write(
-            trainer.counters.env_steps, {**last_eval, "hours": trainer.counters.seconds / 3600}
-        )
+        last_eval = _evaluate(logdir, config, agent, trainer, env.obs_space, log)
     log.close()
     summary = {
         "counters": asdict(trainer.counters),

@@ -1,6 +1,7 @@
 """`aerialpush train` end to end at the debug preset, and trained checkpoints in eval/render."""
 
 import json
+import shutil
 import signal
 
 import cv2
@@ -36,6 +37,8 @@ def test_train_writes_config_metrics_and_checkpoint(run_dir):
     assert [r["env_steps"] for r in evals] == [200, 400]  # during training and at the end
     assert "eval/random/goals_mu0.4" in evals[0]
     assert list(run_dir.glob("events.out.tfevents.*"))  # TensorBoard
+    snapshots = sorted(p.name for p in (run_dir / "snapshots").iterdir())
+    assert snapshots == ["step_000000200.pt", "step_000000400.pt"]  # one per evaluation
     payload = load_checkpoint(run_dir / "latest.pt")
     assert payload["counters"]["env_steps"] == 400 and payload["counters"]["updates"] > 10
     assert payload["config"] == config
@@ -44,9 +47,7 @@ def test_train_writes_config_metrics_and_checkpoint(run_dir):
 
 def test_resume_continues_the_counters(run_dir, tmp_path):
     copy = tmp_path / "copy"
-    copy.mkdir()
-    for path in run_dir.iterdir():
-        (copy / path.name).write_bytes(path.read_bytes())
+    shutil.copytree(run_dir, copy)
     before = load_checkpoint(copy)["counters"]
     result = runner.invoke(app, ["train", "--logdir", str(copy), "--resume", "--steps", "480"])
     assert result.exit_code == 0, result.output
@@ -64,7 +65,8 @@ def test_eval_and_render_a_checkpoint(run_dir, tmp_path):
     rows = json.loads(out.read_text())["results"]
     assert [(r["task"], r["envs"]) for r in rows] == [("alternating", 2), ("random", 2)]
     video = tmp_path / "agent.mp4"
-    args = ["render", "--checkpoint", str(run_dir / "latest.pt"), "--seconds", "1"]
+    snapshot = run_dir / "snapshots" / "step_000000200.pt"  # weights only, no optimisers
+    args = ["render", "--checkpoint", str(snapshot), "--seconds", "1"]
     result = runner.invoke(app, [*args, "--out", str(video)])
     assert result.exit_code == 0, result.output
     assert cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT) == 10
