@@ -76,7 +76,6 @@ def _agent(
     horizon,
     starts,
     terminations=True,
-    actor_grad="dynamics",
     **lrs,
 ) -> DreamerConfig:
     return DreamerConfig(
@@ -86,9 +85,7 @@ def _agent(
             cnn_depth=cnn_depth,
             learn_terminations=terminations,
         ),
-        behavior=BehaviorConfig(
-            units=units, horizon=horizon, imagine_starts=starts, actor_grad=actor_grad
-        ),
+        behavior=BehaviorConfig(units=units, horizon=horizon, imagine_starts=starts),
         **lrs,
     )
 
@@ -120,15 +117,11 @@ PRESETS: dict[str, TrainConfig] = {
     ),
     # learns on a 2-core CPU: state only, a size-1m-class model, imagination from the last 16
     # states of each sequence (4x cheaper than from all 64), terminations treated like time
-    # limits (with them, the first 15 minutes of training converged on crashing at once), and
-    # the reference's REINFORCE gradient (backpropagation through the model exploited its errors:
-    # imagined rewards of +25 per step for real ones below -3)
+    # limits (with them, the first 15 minutes of training converged on crashing at once)
     "cpu": TrainConfig(
         preset="cpu",
         env=EnvConfig(num_envs=16, depth=False),
-        agent=_agent(
-            256, 128, 32, 4, 128, 16, 15, 16, terminations=False, actor_grad="reinforce", **_FAST_LR
-        ),
+        agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, terminations=False, **_FAST_LR),
         hours=2.0,
         prefill_policy="scripted",
         prefill_steps=64_000,

@@ -45,7 +45,7 @@ def test_dreamer_learns_point_mass():
         world_model=WorldModelConfig(
             rssm=RSSMConfig(deter=64, hidden=64, groups=8, classes=8), units=64
         ),
-        behavior=BehaviorConfig(units=64, horizon=15),
+        behavior=BehaviorConfig(units=64, horizon=15, actor_grad="dynamics"),  # the faster here
         model_lr=3e-4,
         actor_lr=1e-4,
         critic_lr=3e-4,

@@ -6,8 +6,8 @@ percentile-normalised returns and an entropy bonus.
 Two actor gradients (`actor_grad`): "reinforce" (the 2025 reference: score-function gradient of
 the normalised advantage) and "dynamics" (the 2023 reference's choice for continuous actions:
 backpropagate the normalised lambda-return through the frozen world model's imagined rollout).
-"dynamics" is the default here: on continuous control it needs far fewer updates, which is what a
-2-core CPU cannot afford to spend."""
+"reinforce" is the default. "dynamics" learned the point-mass test env in fewer updates, but on
+the push task it exploited the world model's errors (imagined rewards far above the real ones)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ class BehaviorConfig:
     layers: int = 2
     bins: int = 255
     imagine_starts: int = 0  # 0: imagine from every replayed state; K > 0: the last K per sequence
-    actor_grad: str = "dynamics"  # "dynamics" | "reinforce"
+    actor_grad: str = "reinforce"  # "reinforce" | "dynamics"
 
     def __post_init__(self):
         if self.actor_grad not in ("dynamics", "reinforce"):
