@@ -34,6 +34,16 @@ def _series(records: list[dict], key: str, x_key: str) -> tuple[list[float], lis
     return xs, ys
 
 
+def _running_mean(values: list[float], window: int) -> list[float]:
+    out, total = [], 0.0
+    for i, v in enumerate(values):
+        total += v
+        if i >= window:
+            total -= values[i - window]
+        out.append(total / min(i + 1, window))
+    return out
+
+
 def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -> None:
     """Write a PNG with one row per x axis (env steps, hours) and one column per panel."""
     labels = labels or [Path(d).name for d in logdirs]
@@ -52,11 +62,14 @@ def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -
                 )
                 for k in keys:
                     xs, ys = _series(records, k, x_key)
-                    if xs:
-                        suffix = f" {k.split('/')[1]}" if "*" in key else ""
-                        ax.plot(
-                            xs, ys, marker="o" if "eval" in k else None, ms=3, label=label + suffix
-                        )
+                    if not xs:
+                        continue
+                    suffix = f" {k.split('/')[1]}" if "*" in key else ""
+                    if k.startswith("eval"):
+                        ax.plot(xs, ys, marker="o", ms=3, label=label + suffix)
+                    else:  # per-log-window means are noisy: faint raw values, a running mean
+                        (line,) = ax.plot(xs, ys, alpha=0.25)
+                        ax.plot(xs, _running_mean(ys, 10), color=line.get_color(), label=label)
             ax.set_title(title)
             ax.set_xlabel(x_label)
             ax.grid(alpha=0.3)

@@ -105,9 +105,13 @@ class Trainer:
         self.counters.episodes += int(self.obs["is_last"].sum())
 
     def prefill(self, steps: int, source: ActionSource) -> None:
-        """Collect `steps` env steps (summed over envs) with another policy, no updates."""
+        """Collect `steps` env steps (summed over envs) with another policy, no updates; then
+        start fresh episodes, so that training statistics count only the agent's own."""
         while self.counters.env_steps < steps:
             self.collect(source)
+        self.obs = _to_cpu(self.env.reset())
+        self.prev_action.zero_()
+        self.stats.returns.zero_()
 
     def update(self) -> dict[str, float]:
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)
