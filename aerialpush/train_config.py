@@ -115,7 +115,7 @@ PRESETS: dict[str, TrainConfig] = {
         eval_frictions=(0.4,),
         checkpoint_every=60.0,
     ),
-    # learns on a 2-core CPU: state only, a size-1m-class model, imagination from the last 16
+    # the CPU default: state only, a size-1m-class model, imagination from the last 16
     # states of each sequence (4x cheaper than from all 64), terminations treated like time
     # limits (with them, the first 15 minutes of training converged on crashing at once)
     "cpu": TrainConfig(
@@ -123,8 +123,8 @@ PRESETS: dict[str, TrainConfig] = {
         env=EnvConfig(num_envs=16, depth=False),
         agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, terminations=False, **_FAST_LR),
         hours=2.0,
-        prefill_policy="scripted",
-        prefill_steps=64_000,
+        # from scratch (2,048 random steps): in the 2-hour comparison of README "Training" it
+        # completed goals, the same run seeded with 64,000 scripted steps did not
         eval_every=50_000,
     ),
     # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model

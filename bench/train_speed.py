@@ -128,22 +128,15 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=0, help="timed updates (0: per preset)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
-    if args.preset:
-        print(json.dumps(measure(args.preset, args.updates or 10, args.device)))
+    if args.case:
+        print(json.dumps(measure(args.case, args.updates or 10, args.device)))
         return
     rows = []
-    for name, updates in (("debug", 20), ("cpu", 20), ("paper", 3)):
+    for name in CASES:
+        updates = args.updates or (3 if name == "paper" else 10)
         out = subprocess.run(
-            [
-                sys.executable,
-                __file__,
-                "--preset",
-                name,
-                "--updates",
-                str(updates),
-                "--device",
-                args.device,
-            ],
+            [sys.executable, __file__, "--case", name, "--updates", str(updates)]
+            + ["--device", args.device],
             check=True,
             capture_output=True,
             text=True,
