@@ -111,3 +111,12 @@ def test_continue_target_follows_learn_terminations(learn_terminations):
     target = torch.zeros(T, B) if learn_terminations else torch.ones(T, B)
     expected = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
     assert metrics["wm/continue"] == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_replay_returns_half_precision_entries_as_float32():
+    spec = {"depth": ((1, 4, 4), torch.float16)}
+    replay = SequenceReplay(spec, action_dim=1, num_envs=2, capacity=8)
+    for _ in range(3):
+        replay.add({"depth": torch.rand(2, 1, 4, 4), "action": torch.zeros(2, 1)})
+    assert replay.data["depth"].dtype == torch.float16
+    assert replay.sample(2, 3)["depth"].dtype == torch.float32

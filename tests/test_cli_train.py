@@ -142,3 +142,13 @@ def test_curves_plot_a_run(run_dir, tmp_path):
     assert cv2.imread(str(out)).shape[1] > 800
     bad = runner.invoke(app, ["curves", str(tmp_path)])
     assert bad.exit_code == 2 and "metrics.jsonl" in bad.output
+
+
+def test_train_with_depth_images(tmp_path):
+    logdir = tmp_path / "depth"
+    args = ["train", "--preset", "debug", "--depth", "--steps", "160", "--logdir", str(logdir)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    payload = load_checkpoint(logdir)
+    assert payload["obs_space"]["depth"] == [[1, 16, 16], "float32"]
+    assert payload["counters"]["updates"] > 0

@@ -42,7 +42,8 @@ class SequenceReplay:
     def sample(
         self, batch: int, length: int, generator: torch.Generator | None = None
     ) -> dict[str, torch.Tensor]:
-        """{name: [length, batch, ...]} sequences in time order."""
+        """{name: [length, batch, ...]} sequences in time order; entries stored in float16 (to
+        save memory) come back as float32."""
         if self.count < length:
             raise ValueError(
                 f"replay holds {self.count} steps per env, fewer than a sequence of {length}"
@@ -57,5 +58,7 @@ class SequenceReplay:
         out = {}
         for key, buf in self.data.items():
             seq = buf[env[:, None], index]  # [batch, length, ...]
+            if seq.dtype == torch.float16:
+                seq = seq.float()
             out[key] = seq.transpose(0, 1).contiguous()
         return out
