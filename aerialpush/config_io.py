@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
 import typing
 from typing import Any
 
@@ -23,11 +24,8 @@ def _convert(tp, value):
     if _is_dataclass_type(tp) and isinstance(value, dict):
         return from_dict(tp, value)
     origin = typing.get_origin(tp)
-    if origin is tuple and isinstance(value, list):
-        return tuple(value)
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        if isinstance(value, list):
-            return tuple(value)
+    if origin in (tuple, typing.Union, types.UnionType) and isinstance(value, list):
+        return tuple(value)  # tuple fields, and tuple members of unions (float | tuple | None)
     return value
 
 

@@ -90,26 +90,35 @@ class Dreamer:
 
     def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
-        c = self.config
         batch = {k: v.to(self.device) for k, v in batch.items()}
+        posts, metrics = self.update_world_model(batch)
+        metrics.update(self.update_behavior(posts))
+        return metrics
+
+    def update_world_model(self, batch: dict[str, torch.Tensor]) -> tuple[dict, dict[str, float]]:
+        """One world-model step on a batch on the agent's device; returns the posterior states
+        [T, B, ...] (the imagination starts) and metrics."""
         model_loss, posts, metrics = self.world_model.loss(batch)
         self.model_opt.zero_grad(set_to_none=True)
         model_loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), c.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), self.config.grad_clip)
         self.model_opt.step()
-        actor_loss, critic_loss, ac_metrics = self.behavior.loss(self.world_model, posts)
+        metrics["wm/loss"] = model_loss.item()
+        return posts, metrics
+
+    def update_behavior(self, posts: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One actor and critic step in imagination from posterior states."""
+        actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         # each loss reaches only its own network (the actor's may flow through the model)
         actor_loss.backward(inputs=list(self.behavior.actor.parameters()))
         critic_loss.backward(inputs=list(self.behavior.critic.parameters()))
-        torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), c.grad_clip)
-        torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), c.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), self.config.grad_clip)
+        torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), self.config.grad_clip)
         self.actor_opt.step()
         self.critic_opt.step()
         self.behavior.update_slow_critic()
-        metrics.update(ac_metrics)
-        metrics["wm/loss"] = model_loss.item()
         metrics["ac/actor_loss"] = actor_loss.item()
         metrics["ac/critic_loss"] = critic_loss.item()
         return metrics
