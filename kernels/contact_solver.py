@@ -16,22 +16,18 @@ mat2 = ti.math.mat2
 
 
 @ti.func
-def skew(r: vec3) -> mat3:
-    return mat3([0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0])
+def angular_row(inv_inertia: mat3, r: vec3, direction: vec3):
+    """A contact row's angular part for one body at offset r (m) from its centre: (r x d, the
+    change of that body's angular velocity per unit impulse along d, I^-1 (r x d))."""
+    rx = r.cross(direction)
+    return rx, inv_inertia @ rx
 
 
 @ti.func
-def contact_mass_matrix(
-    inv_mass_a, inv_inertia_a: mat3, r_a: vec3, inv_mass_b, inv_inertia_b: mat3, r_b: vec3
-) -> mat3:
-    """K such that an impulse P at the contact changes the relative point velocity by K P."""
-    sa = skew(r_a)
-    sb = skew(r_b)
-    return (
-        (inv_mass_a + inv_mass_b) * ti.Matrix.identity(float, 3)
-        - sa @ inv_inertia_a @ sa
-        - sb @ inv_inertia_b @ sb
-    )
+def row_mass_inverse(inv_mass_sum, rx_a: vec3, ang_a: vec3, rx_b: vec3, ang_b: vec3):
+    """d^T K d for a unit direction d: the change of relative velocity along d per unit impulse,
+    K = (1/m_a + 1/m_b) 1 - [r_a]x I_a^-1 [r_a]x - [r_b]x I_b^-1 [r_b]x."""
+    return inv_mass_sum + rx_a.dot(ang_a) + rx_b.dot(ang_b)
 
 
 @ti.func
@@ -43,11 +39,12 @@ def tangent_basis(n: vec3):
 
 
 @ti.func
-def tangent_mass(k: mat3, t1: vec3, t2: vec3) -> mat2:
-    """Inverse of the 2x2 tangential block of K."""
-    kt1 = k @ t1
-    kt2 = k @ t2
-    return mat2([t1.dot(kt1), t1.dot(kt2)], [t2.dot(kt1), t2.dot(kt2)]).inverse()
+def tangent_mass(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_b, ang2_b) -> mat2:
+    """Inverse of the 2x2 tangential block of K for orthonormal tangents t1, t2 (rows 1 and 2)."""
+    k11 = row_mass_inverse(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b)
+    k22 = row_mass_inverse(inv_mass_sum, rx2_a, ang2_a, rx2_b, ang2_b)
+    k12 = rx1_a.dot(ang2_a) + rx1_b.dot(ang2_b)
+    return mat2([k11, k12], [k12, k22]).inverse()
 
 
 @ti.func

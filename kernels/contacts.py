@@ -7,14 +7,17 @@ normal impulses) plus a torsional impulse about the normal (limit mu * sum * r_t
 friction per patch rather than per point makes the tangential impulse exactly mu * N while sliding
 and exactly the needed amount while sticking, independent of the point order, so a pushed box
 neither creeps nor spins from Gauss-Seidel bias.
+
+Each constraint row (a point's normal, a manifold's two tangents and its twist axis) keeps its
+Jacobian's angular parts and the bodies' angular responses from `_prepare`, so a solver sweep is
+dot products and vector updates only.
 """
 
 import taichi as ti
 
+from . import bodies as bd
 from . import contact_solver as law
 from .geometry import mat3, vec3
-
-STATIC = -1
 
 
 @ti.data_oriented
@@ -34,8 +37,10 @@ class ContactSet:
             {
                 "p": vec3,
                 "depth": float,
-                "r_a": vec3,
-                "r_b": vec3,
+                "rx_a": vec3,  # r_a x n
+                "rx_b": vec3,
+                "ang_a": vec3,  # I_a^-1 (r_a x n)
+                "ang_b": vec3,
                 "mass_n": float,
                 "bias": float,
                 "lam_n": float,
@@ -51,10 +56,18 @@ class ContactSet:
                 "flag": ti.i32,
                 "start": ti.i32,
                 "count": ti.i32,
-                "r_a": vec3,
-                "r_b": vec3,
                 "t1": vec3,
                 "t2": vec3,
+                "rx1_a": vec3,  # r_a x t1 at the centroid, and so on
+                "rx1_b": vec3,
+                "ang1_a": vec3,
+                "ang1_b": vec3,
+                "rx2_a": vec3,
+                "rx2_b": vec3,
+                "ang2_a": vec3,
+                "ang2_b": vec3,
+                "twist_a": vec3,  # I_a^-1 n
+                "twist_b": vec3,
                 "mass_t": law.mat2,
                 "mass_twist": float,
                 "twist_radius": float,
@@ -101,72 +114,31 @@ class ContactSet:
         return inv
 
     @ti.func
-    def _inv_inertia(self, i_b, body, inv_inertia_w: ti.template()):
-        out = mat3(0.0)
-        if body >= 0:
-            out = inv_inertia_w[i_b, body]
-        return out
-
-    @ti.func
-    def _offset(self, i_b, body, p: vec3, pos: ti.template()):
+    def _inertia_and_offset(self, bodies, k, p: vec3):
+        """(inverse inertia in W, offset of point p from the centre) of body k; zero for STATIC."""
+        inv_inertia = mat3(0.0)
         r = vec3(0.0, 0.0, 0.0)
-        if body >= 0:
-            r = p - pos[i_b, body]
-        return r
+        if k >= 0:
+            body = bd.body(bodies, k)
+            inv_inertia = body.inv_inertia
+            r = p - body.pos
+        return inv_inertia, r
 
     @ti.func
-    def _relative_velocity(
-        self, i_b, a, b, r_a: vec3, r_b: vec3, vel: ti.template(), omega: ti.template()
-    ):
-        v = vel[i_b, a] + omega[i_b, a].cross(r_a)
-        if b >= 0:
-            v -= vel[i_b, b] + omega[i_b, b].cross(r_b)
-        return v
-
-    @ti.func
-    def _apply(
-        self,
-        i_b,
-        a,
-        b,
-        r_a: vec3,
-        r_b: vec3,
-        impulse: vec3,
-        vel: ti.template(),
-        omega: ti.template(),
-        inv_inertia_w: ti.template(),
-    ):
-        vel[i_b, a] += self._inv_mass(a) * impulse
-        omega[i_b, a] += inv_inertia_w[i_b, a] @ r_a.cross(impulse)
-        if b >= 0:
-            vel[i_b, b] -= self._inv_mass(b) * impulse
-            omega[i_b, b] -= inv_inertia_w[i_b, b] @ r_b.cross(impulse)
-
-    @ti.func
-    def _apply_twist(
-        self, i_b, a, b, angular: vec3, omega: ti.template(), inv_inertia_w: ti.template()
-    ):
-        omega[i_b, a] += inv_inertia_w[i_b, a] @ angular
-        if b >= 0:
-            omega[i_b, b] -= inv_inertia_w[i_b, b] @ angular
-
-    @ti.func
-    def _prepare(
-        self, i_b, pos: ti.template(), inv_inertia_w: ti.template(), dt, baumgarte, slop, max_speed
-    ):
+    def _prepare(self, i_b, bodies, dt, baumgarte, slop, max_speed):
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
-            ima = self._inv_mass(m.a)
-            imb = self._inv_mass(m.b)
-            ia = self._inv_inertia(i_b, m.a, inv_inertia_w)
-            ib = self._inv_inertia(i_b, m.b, inv_inertia_w)
+            inv_mass_sum = self._inv_mass(m.a) + self._inv_mass(m.b)
             centre = vec3(0.0, 0.0, 0.0)
             for k in range(m.start, m.start + m.count):
                 pt = self.point[i_b, k]
-                pt.r_a = self._offset(i_b, m.a, pt.p, pos)
-                pt.r_b = self._offset(i_b, m.b, pt.p, pos)
-                k_mat = law.contact_mass_matrix(ima, ia, pt.r_a, imb, ib, pt.r_b)
-                pt.mass_n = 1.0 / m.n.dot(k_mat @ m.n)
+                ia, r_a = self._inertia_and_offset(bodies, m.a, pt.p)
+                ib, r_b = self._inertia_and_offset(bodies, m.b, pt.p)
+                pt.rx_a, pt.ang_a = law.angular_row(ia, r_a, m.n)
+                pt.rx_b, pt.ang_b = law.angular_row(ib, r_b, m.n)
+                pt.mass_n = 1.0 / law.row_mass_inverse(
+                    inv_mass_sum, pt.rx_a, pt.ang_a, pt.rx_b, pt.ang_b
+                )
                 pt.bias = law.normal_bias(pt.depth, dt, baumgarte, slop, max_speed)
                 pt.lam_n = 0.0
                 self.point[i_b, k] = pt
@@ -177,88 +149,90 @@ class ContactSet:
                 spread += (self.point[i_b, k].p - centre).norm()
             # torsion arm: 2/3 of the mean distance of the points from their centroid (a uniform disc)
             m.twist_radius = (2.0 / 3.0) * spread / m.count
-            m.r_a = self._offset(i_b, m.a, centre, pos)
-            m.r_b = self._offset(i_b, m.b, centre, pos)
-            k_mat = law.contact_mass_matrix(ima, ia, m.r_a, imb, ib, m.r_b)
+            ia, r_a = self._inertia_and_offset(bodies, m.a, centre)
+            ib, r_b = self._inertia_and_offset(bodies, m.b, centre)
             m.t1, m.t2 = law.tangent_basis(m.n)
-            m.mass_t = law.tangent_mass(k_mat, m.t1, m.t2)
-            m.mass_twist = 1.0 / ti.max(m.n.dot((ia + ib) @ m.n), 1e-12)
+            m.rx1_a, m.ang1_a = law.angular_row(ia, r_a, m.t1)
+            m.rx1_b, m.ang1_b = law.angular_row(ib, r_b, m.t1)
+            m.rx2_a, m.ang2_a = law.angular_row(ia, r_a, m.t2)
+            m.rx2_b, m.ang2_b = law.angular_row(ib, r_b, m.t2)
+            m.mass_t = law.tangent_mass(
+                inv_mass_sum,
+                m.rx1_a, m.ang1_a, m.rx1_b, m.ang1_b,
+                m.rx2_a, m.ang2_a, m.rx2_b, m.ang2_b,
+            )  # fmt: skip
+            m.twist_a = ia @ m.n
+            m.twist_b = ib @ m.n
+            m.mass_twist = 1.0 / ti.max(m.n.dot(m.twist_a + m.twist_b), 1e-12)
             m.lam_t = law.vec2(0.0, 0.0)
             m.lam_twist = 0.0
             self.manifold[i_b, j] = m
 
     @ti.func
-    def solve(
-        self,
-        i_b,
-        pos: ti.template(),
-        vel: ti.template(),
-        omega: ti.template(),
-        inv_inertia_w: ti.template(),
-        dt,
-        iterations: ti.template(),
-        baumgarte,
-        slop,
-        max_speed,
-    ):
-        """Sequential impulses on the bodies' velocities (fields [N, 2] in W), restitution 0."""
-        self._prepare(i_b, pos, inv_inertia_w, dt, baumgarte, slop, max_speed)
+    def solve(self, i_b, bodies, dt, iterations: ti.template(), baumgarte, slop, max_speed):
+        """Sequential impulses on the velocities of `bodies` (a bodies.Bodies value; returned
+        updated), restitution 0."""
+        self._prepare(i_b, bodies, dt, baumgarte, slop, max_speed)
+        zero = vec3(0.0, 0.0, 0.0)
+        out = bodies
         for _ in range(iterations):
             for j in range(self.num_manifolds[i_b]):
                 m = self.manifold[i_b, j]
+                a, b = m.a, m.b
+                im_a, im_b = self._inv_mass(a), self._inv_mass(b)
                 total = 0.0
                 for k in range(m.start, m.start + m.count):
                     pt = self.point[i_b, k]
-                    v_rel = self._relative_velocity(i_b, m.a, m.b, pt.r_a, pt.r_b, vel, omega)
-                    lam_n = ti.max(pt.lam_n + pt.mass_n * (pt.bias - v_rel.dot(m.n)), 0.0)
-                    self._apply(
-                        i_b,
-                        m.a,
-                        m.b,
-                        pt.r_a,
-                        pt.r_b,
-                        (lam_n - pt.lam_n) * m.n,
-                        vel,
-                        omega,
-                        inv_inertia_w,
+                    v_n = _row_velocity(out, a, b, m.n, pt.rx_a, pt.rx_b)
+                    lam_n = ti.max(pt.lam_n + pt.mass_n * (pt.bias - v_n), 0.0)
+                    out = _apply_row(
+                        out, a, b, lam_n - pt.lam_n, m.n, im_a, im_b, pt.ang_a, pt.ang_b
                     )
                     self.point[i_b, k].lam_n = lam_n
                     total += lam_n
-                v_rel = self._relative_velocity(i_b, m.a, m.b, m.r_a, m.r_b, vel, omega)
-                v_t = law.vec2(v_rel.dot(m.t1), v_rel.dot(m.t2))
+                v_t = law.vec2(
+                    _row_velocity(out, a, b, m.t1, m.rx1_a, m.rx1_b),
+                    _row_velocity(out, a, b, m.t2, m.rx2_a, m.rx2_b),
+                )
                 lam_t = law.project_to_cone(m.lam_t - m.mass_t @ v_t, m.mu, total)
                 d_t = lam_t - m.lam_t
-                self._apply(
-                    i_b,
-                    m.a,
-                    m.b,
-                    m.r_a,
-                    m.r_b,
-                    d_t[0] * m.t1 + d_t[1] * m.t2,
-                    vel,
-                    omega,
-                    inv_inertia_w,
-                )
-                spin = omega[i_b, m.a].dot(m.n)
-                if m.b >= 0:
-                    spin -= omega[i_b, m.b].dot(m.n)
+                out = _apply_row(out, a, b, d_t[0], m.t1, im_a, im_b, m.ang1_a, m.ang1_b)
+                out = _apply_row(out, a, b, d_t[1], m.t2, im_a, im_b, m.ang2_a, m.ang2_b)
+                spin = _row_velocity(out, a, b, zero, m.n, m.n)
                 limit = m.mu * total * m.twist_radius
                 lam_twist = ti.min(ti.max(m.lam_twist - m.mass_twist * spin, -limit), limit)
-                self._apply_twist(
-                    i_b, m.a, m.b, (lam_twist - m.lam_twist) * m.n, omega, inv_inertia_w
+                out = _apply_row(
+                    out, a, b, lam_twist - m.lam_twist, zero, 0.0, 0.0, m.twist_a, m.twist_b
                 )
-                m.lam_t = lam_t
-                m.lam_twist = lam_twist
                 self.manifold[i_b, j].lam_t = lam_t
                 self.manifold[i_b, j].lam_twist = lam_twist
+        return out
 
     @ti.func
-    def mark_touch(self, i_b, touch: ti.template()):
-        """touch[i_b, flag] = 1 for every manifold that carried a normal impulse."""
+    def touched(self, i_b):
+        """Bit mask (1 << flag) of the flags of every manifold that carried a normal impulse."""
+        mask = 0
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
             carried = 0.0
             for k in range(m.start, m.start + m.count):
                 carried += self.point[i_b, k].lam_n
             if carried > 0.0:
-                touch[i_b, m.flag] = 1
+                mask |= 1 << m.flag
+        return mask
+
+
+@ti.func
+def _row_velocity(bodies, a, b, linear: vec3, rx_a: vec3, rx_b: vec3):
+    """Relative velocity of body a minus body b along a constraint row:
+    linear . (v_a - v_b) + rx_a . w_a - rx_b . w_b."""
+    v_a, w_a = bd.velocity(bodies, a)
+    v_b, w_b = bd.velocity(bodies, b)
+    return linear.dot(v_a - v_b) + rx_a.dot(w_a) - rx_b.dot(w_b)
+
+
+@ti.func
+def _apply_row(bodies, a, b, lam, linear: vec3, inv_mass_a, inv_mass_b, ang_a: vec3, ang_b: vec3):
+    """`bodies` after an impulse lam along a row: +lam on body a, -lam on body b."""
+    out = bd.add_velocity(bodies, a, (lam * inv_mass_a) * linear, lam * ang_a)
+    return bd.add_velocity(out, b, -(lam * inv_mass_b) * linear, -lam * ang_b)

@@ -1,30 +1,44 @@
-"""Analytic ray intersections with the scene's primitives (unit ray directions; distances in m).
+"""Analytic ray intersections with the scene's primitives.
 
-Each returns the distance along the ray to the first hit in front of the origin, or NO_HIT.
+A ray is origin + t * direction with any non-zero direction (not necessarily unit): each routine
+returns the parameter t of the first hit in front of the origin (t > 0), or NO_HIT. With a camera
+ray whose component along the optical axis is 1, t is the hit's z-depth (m).
 """
 
 import taichi as ti
 
-from .geometry import mat3, vec3
+from .geometry import vec3
 
 NO_HIT = 1e9
 
 
 @ti.func
-def ray_box(origin: vec3, direction: vec3, centre: vec3, rot: mat3, half: vec3):
-    """Slab test in the box frame. A ray starting inside the box reports NO_HIT."""
-    o = rot.transpose() @ (origin - centre)
-    d = rot.transpose() @ direction
-    t_near = -NO_HIT
-    t_far = NO_HIT
+def inverse_direction(direction: vec3) -> vec3:
+    """1 / direction per axis, axis-parallel components nudged to +-1e-12 (slab tests stay finite)."""
+    inv = vec3(0.0, 0.0, 0.0)
     for k in ti.static(range(3)):
-        dk = d[k]
-        if ti.abs(dk) < 1e-12:
-            dk = 1e-12
-        t1 = (-half[k] - o[k]) / dk
-        t2 = (half[k] - o[k]) / dk
-        t_near = ti.max(t_near, ti.min(t1, t2))
-        t_far = ti.min(t_far, ti.max(t1, t2))
+        d = direction[k]
+        if ti.abs(d) < 1e-12:
+            d = 1e-12 if d >= 0.0 else -1e-12
+        inv[k] = 1.0 / d
+    return inv
+
+
+@ti.func
+def slab(origin: vec3, inv_direction: vec3, lo: vec3, hi: vec3):
+    """(t_near, t_far): where the ray enters and leaves the axis-aligned box [lo, hi]."""
+    t1 = (lo - origin) * inv_direction
+    t2 = (hi - origin) * inv_direction
+    t_near = ti.max(ti.min(t1[0], t2[0]), ti.min(t1[1], t2[1]), ti.min(t1[2], t2[2]))
+    t_far = ti.min(ti.max(t1[0], t2[0]), ti.max(t1[1], t2[1]), ti.max(t1[2], t2[2]))
+    return t_near, t_far
+
+
+@ti.func
+def ray_box_local(origin: vec3, inv_direction: vec3, half: vec3):
+    """Box |x| <= half centred at the origin of the frame the ray is given in. A ray starting
+    inside the box reports NO_HIT."""
+    t_near, t_far = slab(origin, inv_direction, -half, half)
     t = NO_HIT
     if t_far >= t_near and t_near > 0.0:
         t = t_near
@@ -32,14 +46,23 @@ def ray_box(origin: vec3, direction: vec3, centre: vec3, rot: mat3, half: vec3):
 
 
 @ti.func
+def ray_box(origin: vec3, direction: vec3, centre: vec3, rot, half: vec3):
+    """Box with centre, rotation (box frame to W) and half extents, ray in W."""
+    local_origin = rot.transpose() @ (origin - centre)
+    local_direction = rot.transpose() @ direction
+    return ray_box_local(local_origin, inverse_direction(local_direction), half)
+
+
+@ti.func
 def ray_sphere(origin: vec3, direction: vec3, centre: vec3, radius):
     oc = origin - centre
+    a = direction.dot(direction)
     b = oc.dot(direction)
     c = oc.dot(oc) - radius * radius
-    disc = b * b - c
+    disc = b * b - a * c
     t = NO_HIT
     if disc >= 0.0:
-        root = -b - ti.sqrt(disc)
+        root = (-b - ti.sqrt(disc)) / a
         if root > 0.0:
             t = root
     return t
@@ -51,7 +74,7 @@ def ray_meets_sphere(origin: vec3, direction: vec3, centre: vec3, radius):
     bound before an exact test."""
     oc = origin - centre
     b = oc.dot(direction)
-    disc = b * b - (oc.dot(oc) - radius * radius)
+    disc = b * b - direction.dot(direction) * (oc.dot(oc) - radius * radius)
     return disc >= 0.0 and -b + ti.sqrt(ti.max(disc, 0.0)) > 0.0
 
 
@@ -64,7 +87,7 @@ def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
     oa = origin - a
     d_axis = direction.dot(axis)
     oa_axis = oa.dot(axis)
-    qa = length_sq - d_axis * d_axis
+    qa = length_sq * direction.dot(direction) - d_axis * d_axis
     qb = length_sq * direction.dot(oa) - oa_axis * d_axis
     qc = length_sq * oa.dot(oa) - oa_axis * oa_axis - radius * radius * length_sq
     t = NO_HIT
@@ -81,15 +104,10 @@ def ray_capsule(origin: vec3, direction: vec3, a: vec3, b: vec3, radius):
 
 
 @ti.func
-def ray_room_exit(origin: vec3, direction: vec3, half_size, ceiling):
-    """Distance to the inside of the room box |x|, |y| <= half_size, 0 <= z <= ceiling (floor, four
-    walls and ceiling in one slab test), for an origin inside it."""
+def ray_room_exit(origin: vec3, inv_direction: vec3, half_size, ceiling):
+    """Where a ray from inside the room box |x|, |y| <= half_size, 0 <= z <= ceiling leaves it
+    (floor, four walls and ceiling in one slab test)."""
     lo = vec3(-half_size, -half_size, 0.0)
     hi = vec3(half_size, half_size, ceiling)
-    t = NO_HIT
-    for k in ti.static(range(3)):
-        if direction[k] > 1e-12:
-            t = ti.min(t, (hi[k] - origin[k]) / direction[k])
-        elif direction[k] < -1e-12:
-            t = ti.min(t, (lo[k] - origin[k]) / direction[k])
-    return ti.max(t, 0.0)
+    _, t_far = slab(origin, inv_direction, lo, hi)
+    return ti.max(t_far, 0.0)

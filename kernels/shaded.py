@@ -70,10 +70,9 @@ def render_shaded(
         world._cache_camera(env, poses, 0)
     light = vec3(LIGHT).normalized()
     for iy, ix in ti.ndrange(height, width):
-        origin = world.camera_origin[env]
-        direction, _ = world._pixel_ray(iy, ix, height, width, world.camera_rot[env], tan_x)
-        t, hit = world._cast(env, origin, direction, 1)
-        p = origin + t * direction
+        ray = world._pixel_ray(iy, ix, height, width, tan_x)
+        t, hit = world._cast(env, ray, 1)
+        p = world.camera_origin[env] + t * (world.camera_rot[env] @ ray)
         normal = vec3(0.0, 0.0, 1.0)
         colour = vec3(0.75, 0.78, 0.82)  # walls
         if hit == HIT_ROOM:

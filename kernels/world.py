@@ -11,13 +11,11 @@ import math
 import taichi as ti
 
 from . import collide, quadrotor, raycast
+from .bodies import OBJECT, STATIC, VEHICLE, Bodies, Body
 from .contacts import ContactSet
 from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 
-VEHICLE = 0
-OBJECT = 1
-STATIC = -1
 STATE_WIDTH = 13  # position 3, quaternion (w, x, y, z) 4, velocity 3, angular velocity 3 (all in W)
 
 # contact flags, OR-ed over the substeps of one `advance` call
@@ -58,8 +56,7 @@ class World:
         self.quat = ti.Vector.field(4, float, shape=(n, 2))
         self.vel = ti.Vector.field(3, float, shape=(n, 2))
         self.omega = ti.Vector.field(3, float, shape=(n, 2))
-        self.inv_inertia_w = ti.Matrix.field(3, 3, float, shape=(n, 2))
-        self.rot = ti.Matrix.field(3, 3, float, shape=(n, 2))  # body to W, refreshed before use
+        self.rot = ti.Matrix.field(3, 3, float, shape=(n, 2))  # body to W, refreshed by renders
         self.rotor_thrust = ti.Vector.field(4, float, shape=n)
         self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
         self.mu_table = ti.field(float, shape=n)
@@ -82,6 +79,8 @@ class World:
         self.capsule_visible = ti.field(ti.i32, shape=(n, self.num_capsules))
         self.camera_origin = ti.Vector.field(3, float, shape=n)
         self.camera_rot = ti.Matrix.field(3, 3, float, shape=n)
+        self.object_camera_origin = ti.Vector.field(3, float, shape=n)  # in the object's frame
+        self.object_from_camera = ti.Matrix.field(3, 3, float, shape=n)  # camera to object frame
         ends = [(params.arm_start, params.arm_end, params.arm_radius)]
         ends += [(f, f, params.foot_radius) for f in params.feet]
         for k, (a, b, r) in enumerate(ends):
@@ -155,41 +154,60 @@ class World:
     def advance(self, command: ti.types.ndarray(), mode: ti.i32, n_substeps: ti.i32):
         """Run n_substeps of `params.substep` s for every env; command [N, 4] as given by mode."""
         for i_b in range(self.num_envs):
-            for c in ti.static(range(NUM_TOUCH_FLAGS)):
-                self.touch[i_b, c] = 0
             cmd = vec4(command[i_b, 0], command[i_b, 1], command[i_b, 2], command[i_b, 3])
+            bodies = self._load_bodies(i_b)
+            thrust = self.rotor_thrust[i_b]
+            touched = 0
             for _ in range(n_substeps):
-                self._substep(i_b, cmd, mode)
+                bodies, thrust = self._apply_rotors_and_forces(i_b, bodies, thrust, cmd, mode)
+                self._collide(i_b, bodies)
+                bodies = self.contacts.solve(
+                    i_b,
+                    bodies,
+                    self.p.substep,
+                    self.p.solver_iterations,
+                    self.p.baumgarte,
+                    self.p.penetration_slop,
+                    self.p.max_depenetration_speed,
+                )
+                touched |= self.contacts.touched(i_b)
+                bodies = _integrate_positions(bodies, self.p.substep)
+            self.rotor_thrust[i_b] = thrust
+            for c in ti.static(range(NUM_TOUCH_FLAGS)):
+                self.touch[i_b, c] = (touched >> c) & 1
+            for k in ti.static(range(2)):
+                body = bodies.vehicle if k == VEHICLE else bodies.object
+                self.pos[i_b, k] = body.pos
+                self.quat[i_b, k] = body.quat
+                self.vel[i_b, k] = body.vel
+                self.omega[i_b, k] = body.omega
 
     @ti.func
-    def _substep(self, i_b, cmd: vec4, mode):
-        dt = self.p.substep
-        self._apply_rotors_and_forces(i_b, cmd, mode)
-        self._collide(i_b)
-        self.contacts.solve(
-            i_b,
-            self.pos,
-            self.vel,
-            self.omega,
-            self.inv_inertia_w,
-            self.p.substep,
-            self.p.solver_iterations,
-            self.p.baumgarte,
-            self.p.penetration_slop,
-            self.p.max_depenetration_speed,
+    def _load_bodies(self, i_b):
+        """Env i_b's bodies from the fields (rotation and inverse inertia filled in per substep)."""
+        return Bodies(vehicle=self._load_body(i_b, VEHICLE), object=self._load_body(i_b, OBJECT))
+
+    @ti.func
+    def _load_body(self, i_b, k: ti.template()):
+        return Body(
+            pos=self.pos[i_b, k],
+            quat=self.quat[i_b, k],
+            vel=self.vel[i_b, k],
+            omega=self.omega[i_b, k],
+            rot=mat3(0.0),
+            inv_inertia=mat3(0.0),
         )
-        self.contacts.mark_touch(i_b, self.touch)
-        for k in ti.static(range(2)):
-            self.pos[i_b, k] += dt * self.vel[i_b, k]
-            self.quat[i_b, k] = quat_integrate(self.quat[i_b, k], self.omega[i_b, k], dt)
 
     @ti.func
-    def _apply_rotors_and_forces(self, i_b, cmd: vec4, mode):
+    def _apply_rotors_and_forces(self, i_b, bodies, rotor_thrust: vec4, cmd: vec4, mode):
+        """Controller, motors, forces and gyroscopic terms on the velocities; refreshes each body's
+        rotation and world inverse inertia. Returns (bodies, rotor thrusts)."""
+        out = bodies
         dt = self.p.substep
         g = vec3(0.0, 0.0, -self.p.gravity)
         inertia_v = ti.Vector(self.p.vehicle_inertia)
-        rot_v = quat_to_mat(self.quat[i_b, VEHICLE])
-        omega_body = rot_v.transpose() @ self.omega[i_b, VEHICLE]
+        rot_v = quat_to_mat(bodies.vehicle.quat)
+        omega_body = rot_v.transpose() @ bodies.vehicle.omega
         thrust_des = ti.min(ti.max(cmd, self.p.thrust_min), self.p.thrust_max)
         if mode != MODE_THRUST:
             vel_cmd = cmd
@@ -200,7 +218,7 @@ class World:
             vel_des = quadrotor.yaw_frame_to_world(rot_v, vel_cmd.xyz)
             collective, torque = quadrotor.lee_velocity_control(
                 rot_v,
-                self.vel[i_b, VEHICLE],
+                bodies.vehicle.vel,
                 omega_body,
                 vel_des,
                 vel_cmd[3],
@@ -219,23 +237,25 @@ class World:
                 self.p.thrust_min,
                 self.p.thrust_max,
             )
-        thrust = quadrotor.motor_lag(self.rotor_thrust[i_b], thrust_des, self.motor_alpha)
-        self.rotor_thrust[i_b] = thrust
+        thrust = quadrotor.motor_lag(rotor_thrust, thrust_des, self.motor_alpha)
         collective, torque_body = quadrotor.rotor_wrench(thrust, ti.Matrix(self.p.alloc))
         b3 = vec3(rot_v[0, 2], rot_v[1, 2], rot_v[2, 2])
-        self.vel[i_b, VEHICLE] += dt * (collective / self.p.vehicle_mass * b3 + g)
+        out.vehicle.vel += dt * (collective / self.p.vehicle_mass * b3 + g)
         # Euler's equations in the body frame, then back to W.
         omega_body += dt * (torque_body - omega_body.cross(inertia_v * omega_body)) / inertia_v
-        self.omega[i_b, VEHICLE] = rot_v @ omega_body
-        self.inv_inertia_w[i_b, VEHICLE] = inv_inertia_world(rot_v, 1.0 / inertia_v)
+        out.vehicle.omega = rot_v @ omega_body
+        out.vehicle.rot = rot_v
+        out.vehicle.inv_inertia = inv_inertia_world(rot_v, 1.0 / inertia_v)
         # object: gravity and the external force; its inertia may be anisotropic in general
         inertia_o = ti.Vector(self.p.object_inertia)
-        rot_o = quat_to_mat(self.quat[i_b, OBJECT])
-        self.vel[i_b, OBJECT] += dt * (self.object_force[i_b] / self.p.object_mass + g)
-        omega_o = rot_o.transpose() @ self.omega[i_b, OBJECT]
+        rot_o = quat_to_mat(bodies.object.quat)
+        out.object.vel += dt * (self.object_force[i_b] / self.p.object_mass + g)
+        omega_o = rot_o.transpose() @ bodies.object.omega
         omega_o -= dt * omega_o.cross(inertia_o * omega_o) / inertia_o
-        self.omega[i_b, OBJECT] = rot_o @ omega_o
-        self.inv_inertia_w[i_b, OBJECT] = inv_inertia_world(rot_o, 1.0 / inertia_o)
+        out.object.omega = rot_o @ omega_o
+        out.object.rot = rot_o
+        out.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / inertia_o)
+        return out, thrust
 
     # ------------------------------------------------------------------ contacts
     # Shapes of one env. Boxes: table (static), object, cage (vehicle).
@@ -243,25 +263,23 @@ class World:
     # 0 arm, then the feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walked by a
     # dynamic loop so that every collision routine is compiled once.
     @ti.func
-    def _box(self, i_b, which):
+    def _box(self, bodies, which):
         centre = ti.Vector(self.table_centre)
         rot = ti.Matrix.identity(float, 3)
         half = ti.Vector(self.p.table_half)
         if which == BOX_OBJECT:
-            centre = self.pos[i_b, OBJECT]
-            rot = self.rot[i_b, OBJECT]
+            centre = bodies.object.pos
+            rot = bodies.object.rot
             half = ti.Vector(self.p.object_half)
         elif which == BOX_CAGE:
-            centre = self.pos[i_b, VEHICLE]
-            rot = self.rot[i_b, VEHICLE]
+            centre = bodies.vehicle.pos
+            rot = bodies.vehicle.rot
             half = ti.Vector(self.p.cage_half)
         return centre, rot, half
 
     @ti.func
-    def _capsule(self, i_b, which):
-        """Capsule `which` of the vehicle in W: (a, b, radius)."""
-        pos_v = self.pos[i_b, VEHICLE]
-        rot_v = self.rot[i_b, VEHICLE]
+    def _capsule(self, pos_v: vec3, rot_v: mat3, which):
+        """Capsule `which` of a vehicle at pos_v with rotation rot_v, in W: (a, b, radius)."""
         a = pos_v + rot_v @ self.capsule_a[which]
         b = pos_v + rot_v @ self.capsule_b[which]
         return a, b, self.capsule_r[which]
@@ -290,29 +308,28 @@ class World:
         return a, b, mu, flag
 
     @ti.func
-    def _collide(self, i_b):
+    def _collide(self, i_b, bodies):
+        """Contact manifolds of env i_b's shapes at the bodies' poses into `self.contacts`."""
         margin = self.p.contact_margin
         n_caps = self.num_capsules
         self.contacts.clear(i_b)
-        for k in ti.static(range(2)):
-            self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
+        pos_v, rot_v = bodies.vehicle.pos, bodies.vehicle.rot
         # box-box: (object, table), (cage, object), (cage, table); normal from the second box
         for pair in range(3):
             first = BOX_OBJECT if pair == 0 else BOX_CAGE
             second = BOX_OBJECT if pair == 1 else BOX_TABLE
-            c1, r1, h1 = self._box(i_b, first)
-            c2, r2, h2 = self._box(i_b, second)
+            c1, r1, h1 = self._box(bodies, first)
+            c2, r2, h2 = self._box(bodies, second)
             if _box_gap(c1, h1, c2, r2, h2) < margin:
                 n, pts, nrm, dep = collide.box_box(c1, r1, h1, c2, r2, h2, margin)
                 a, b, mu, flag = self._pair_rule(i_b, second, first == BOX_CAGE)
                 self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # vehicle capsules (arm, feet) vs the object and the table
-        pos_v = self.pos[i_b, VEHICLE]
         for target in range(BOX_TABLE, BOX_OBJECT + 1):
-            c2, r2, h2 = self._box(i_b, target)
+            c2, r2, h2 = self._box(bodies, target)
             if _box_gap(pos_v, vec3(self.vehicle_half_bound), c2, r2, h2) < margin:
                 for cap in range(n_caps):
-                    cap_a, cap_b, radius = self._capsule(i_b, cap)
+                    cap_a, cap_b, radius = self._capsule(pos_v, rot_v, cap)
                     reach = (0.5 * (cap_b - cap_a).norm() + radius) / ti.sqrt(3.0)
                     if _box_gap(0.5 * (cap_a + cap_b), vec3(reach), c2, r2, h2) < margin:
                         n, pts, nrm, dep = collide.capsule_box(
@@ -321,22 +338,26 @@ class World:
                         a, b, mu, flag = self._pair_rule(i_b, target, True)
                         self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         # the object and the vehicle (cage corners, capsules) vs the floor, walls and ceiling
-        pos_o, rot_o, half_o = self._box(i_b, BOX_OBJECT)
+        pos_o, rot_o, half_o = self._box(bodies, BOX_OBJECT)
+        object_radius = half_o.norm()
         for k in range(NUM_PLANES):
             plane = self.planes[k]
             normal = plane.xyz
-            n, pts, nrm, dep = collide.box_halfspace(pos_o, rot_o, half_o, normal, plane[3], margin)
-            a, b, mu, flag = self._pair_rule(i_b, ROOM, False)
-            self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
+            if normal.dot(pos_o) - plane[3] < object_radius + margin:
+                n, pts, nrm, dep = collide.box_halfspace(
+                    pos_o, rot_o, half_o, normal, plane[3], margin
+                )
+                a, b, mu, flag = self._pair_rule(i_b, ROOM, False)
+                self.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
             if normal.dot(pos_v) - plane[3] < self.vehicle_radius + margin:
-                c1, r1, h1 = self._box(i_b, BOX_CAGE)
+                c1, r1, h1 = self._box(bodies, BOX_CAGE)
                 a, b, mu, flag = self._pair_rule(i_b, ROOM, True)
                 nv, pts_v, nrm_v, dep_v = collide.box_halfspace(
                     c1, r1, h1, normal, plane[3], margin
                 )
                 self.contacts.push(i_b, nv, pts_v, nrm_v, dep_v, a, b, mu, flag)
                 for cap in range(n_caps):
-                    cap_a, cap_b, radius = self._capsule(i_b, cap)
+                    cap_a, cap_b, radius = self._capsule(pos_v, rot_v, cap)
                     nc, pts_c, nrm_c, dep_c = collide.capsule_halfspace(
                         cap_a, cap_b, radius, normal, plane[3], margin
                     )
@@ -353,21 +374,26 @@ class World:
         return self.pos[i_b, VEHICLE] + rot_v @ ti.Vector(self.p.camera_position), rot_v @ pitch
 
     @ti.func
-    def _cast(self, i_b, origin: vec3, direction: vec3, include_vehicle):
-        """Distance along a unit ray to the nearest surface of env i_b and what it is (HIT_*), the
-        vehicle's own shapes only if include_vehicle. Reads the rotations, capsule ends and
-        culling flags that `render_depth` / `render_shaded` cache per env."""
-        eye = ti.Matrix.identity(float, 3)
-        table_c = ti.Vector(self.table_centre)
-        t = raycast.ray_room_exit(origin, direction, self.p.room_half_size, self.p.ceiling)
+    def _cast(self, i_b, ray_camera: vec3, include_vehicle):
+        """First surface of env i_b along a ray from the cached camera (see `_cache_camera`) with
+        direction ray_camera in the camera frame (optical axis component 1): (t, hit). The hit is
+        at camera_origin + t * camera_rot @ ray_camera, so t is its z-depth (m); hit is a HIT_*
+        code. The vehicle's own shapes are tested only if include_vehicle."""
+        origin = self.camera_origin[i_b]
+        direction = self.camera_rot[i_b] @ ray_camera
+        inv_direction = raycast.inverse_direction(direction)
+        t = raycast.ray_room_exit(origin, inv_direction, self.p.room_half_size, self.p.ceiling)
         hit = HIT_ROOM
-        t_table = raycast.ray_box(origin, direction, table_c, eye, ti.Vector(self.p.table_half))
+        t_table = raycast.ray_box_local(
+            origin - ti.Vector(self.table_centre), inv_direction, ti.Vector(self.p.table_half)
+        )
         if t_table < t:
             t, hit = t_table, HIT_TABLE
-        pos_o = self.pos[i_b, OBJECT]
+        origin_o = self.object_camera_origin[i_b]
         half_o = ti.Vector(self.p.object_half)
-        if raycast.ray_meets_sphere(origin, direction, pos_o, half_o.norm()):
-            t_obj = raycast.ray_box(origin, direction, pos_o, self.rot[i_b, OBJECT], half_o)
+        direction_o = self.object_from_camera[i_b] @ ray_camera
+        if raycast.ray_meets_sphere(origin_o, direction_o, vec3(0.0), half_o.norm()):
+            t_obj = raycast.ray_box_local(origin_o, raycast.inverse_direction(direction_o), half_o)
             if t_obj < t:
                 t, hit = t_obj, HIT_OBJECT
         if include_vehicle != 0:
@@ -387,15 +413,13 @@ class World:
         return t, hit
 
     @ti.func
-    def _pixel_ray(self, iy, ix, height, width, rot: mat3, tan_x):
-        """Unit ray direction (W) of pixel (iy, ix) for a camera with tan(hfov / 2) = tan_x, and its
-        length before normalising, whose inverse converts a distance along the ray into z-depth."""
+    def _pixel_ray(self, iy, ix, height, width, tan_x) -> vec3:
+        """Direction of pixel (iy, ix) in the camera frame (x optical axis, y left, z up), scaled to
+        unit length along the axis, for a camera with tan(hfov / 2) = tan_x."""
         tan_y = tan_x * height / width
         img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
         img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
-        ray = rot @ vec3(1.0, -img_x, -img_y)
-        length = ray.norm()
-        return ray / length, length
+        return vec3(1.0, -img_x, -img_y)
 
     @ti.func
     def _cache_camera(self, i_b, poses: ti.template(), use_vehicle_camera):
@@ -403,7 +427,7 @@ class World:
         for k in ti.static(range(2)):
             self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
         for c in range(self.num_capsules):
-            cap_a, cap_b, _ = self._capsule(i_b, c)
+            cap_a, cap_b, _ = self._capsule(self.pos[i_b, VEHICLE], self.rot[i_b, VEHICLE], c)
             self.capsule_world[i_b, c, 0] = cap_a
             self.capsule_world[i_b, c, 1] = cap_b
         origin = vec3(0.0, 0.0, 0.0)
@@ -415,6 +439,9 @@ class World:
             rot = quat_to_mat(vec4(poses[i_b, 3], poses[i_b, 4], poses[i_b, 5], poses[i_b, 6]))
         self.camera_origin[i_b] = origin
         self.camera_rot[i_b] = rot
+        rot_o_t = self.rot[i_b, OBJECT].transpose()
+        self.object_camera_origin[i_b] = rot_o_t @ (origin - self.pos[i_b, OBJECT])
+        self.object_from_camera[i_b] = rot_o_t @ rot
         # cull capsules entirely behind the camera (the feet, seen from the vehicle camera)
         forward = vec3(rot[0, 0], rot[1, 0], rot[2, 0])
         for c in range(self.num_capsules):
@@ -424,8 +451,8 @@ class World:
 
     @ti.kernel
     def render_self_view(self, out: ti.types.ndarray()):
-        """Distance (m, along each pixel's ray) from the vehicle camera to the vehicle's own arm and
-        feet, out [H, W] (NO_HIT where none). They are fixed in the camera's frame, so this image is
+        """z-depth (m) of the vehicle's own arm and feet in the vehicle camera, out [H, W] (NO_HIT
+        where none). They are fixed in the camera's frame, so this image is
         computed once per resolution and reused by `render_depth`."""
         height = out.shape[0]
         width = out.shape[1]
@@ -434,8 +461,8 @@ class World:
         cam_rot = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
         cam_pos = ti.Vector(self.p.camera_position)
         for iy, ix in ti.ndrange(height, width):
-            direction, _ = self._pixel_ray(
-                iy, ix, height, width, cam_rot, ti.tan(0.5 * self.p.camera_hfov)
+            direction = cam_rot @ self._pixel_ray(
+                iy, ix, height, width, ti.tan(0.5 * self.p.camera_hfov)
             )
             t = raycast.NO_HIT
             for c in range(self.num_capsules):
@@ -451,7 +478,7 @@ class World:
         self,
         out: ti.types.ndarray(),
         poses: ti.types.ndarray(),
-        use_vehicle_camera: ti.i32,
+        use_vehicle_camera: ti.template(),
         self_view: ti.types.ndarray(),
     ):
         """Normalised z-depth out [N, H, W] in [0, 1] (z / far; 0 nearer than `near`, 1 beyond far).
@@ -465,17 +492,20 @@ class World:
         width = out.shape[2]
         for i_b in range(self.num_envs):
             self._cache_camera(i_b, poses, use_vehicle_camera)
-        for i_b, iy, ix in ti.ndrange(self.num_envs, height, width):
-            tan_x = ti.tan(0.5 * self.p.camera_hfov)
-            direction, length = self._pixel_ray(iy, ix, height, width, self.camera_rot[i_b], tan_x)
-            t, _ = self._cast(i_b, self.camera_origin[i_b], direction, 1 - use_vehicle_camera)
-            if use_vehicle_camera != 0:
-                t = ti.min(t, self_view[iy, ix])
-            z = t / length
-            value = ti.min(z / self.p.camera_far, 1.0)
-            if z < self.p.camera_near:
-                value = 0.0
-            out[i_b, iy, ix] = value
+        tan_x = ti.tan(0.5 * self.p.camera_hfov)
+        # rows in parallel, pixels of a row in sequence: a flat (env, row, column) range would
+        # divide by the runtime image size at every pixel, which costs more than the ray
+        for i_b, iy in ti.ndrange(self.num_envs, height):
+            for ix in range(width):
+                z, _ = self._cast(
+                    i_b, self._pixel_ray(iy, ix, height, width, tan_x), 1 - use_vehicle_camera
+                )
+                if use_vehicle_camera != 0:
+                    z = ti.min(z, self_view[iy, ix])
+                value = ti.min(z / self.p.camera_far, 1.0)
+                if z < self.p.camera_near:
+                    value = 0.0
+                out[i_b, iy, ix] = value
 
 
 @ti.func
@@ -483,3 +513,14 @@ def _box_gap(c1: vec3, h1: vec3, c2: vec3, rot2: mat3, h2: vec3):
     """Lower bound of the gap (m) between box 1 (bounding sphere) and box 2 (exact extent)."""
     local = rot2.transpose() @ (c1 - c2)
     return ti.max(ti.abs(local) - h2, 0.0).norm() - h1.norm()
+
+
+@ti.func
+def _integrate_positions(bodies, dt: ti.template()):
+    """Semi-implicit Euler: positions and orientations from the solved velocities."""
+    out = bodies
+    out.vehicle.pos += dt * bodies.vehicle.vel
+    out.vehicle.quat = quat_integrate(bodies.vehicle.quat, bodies.vehicle.omega, dt)
+    out.object.pos += dt * bodies.object.vel
+    out.object.quat = quat_integrate(bodies.object.quat, bodies.object.omega, dt)
+    return out
