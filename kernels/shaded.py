@@ -69,8 +69,9 @@ def render_shaded(
     for _ in range(1):
         world._cache_camera(env, poses, 0)
     light = vec3(LIGHT).normalized()
+    pixel_size = world._pixel_size(height, width, tan_x)
     for iy, ix in ti.ndrange(height, width):
-        ray = world._pixel_ray(iy, ix, height, width, tan_x)
+        ray = world._pixel_ray(iy, ix, pixel_size)
         t, hit = world._cast(env, ray, 1)
         p = world.camera_origin[env] + t * (world.camera_rot[env] @ ray)
         normal = vec3(0.0, 0.0, 1.0)

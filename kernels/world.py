@@ -413,13 +413,18 @@ class World:
         return t, hit
 
     @ti.func
-    def _pixel_ray(self, iy, ix, height, width, tan_x) -> vec3:
+    def _pixel_ray(self, iy, ix, pixel_size) -> vec3:
         """Direction of pixel (iy, ix) in the camera frame (x optical axis, y left, z up), scaled to
-        unit length along the axis, for a camera with tan(hfov / 2) = tan_x."""
+        unit length along the axis; pixel_size = _pixel_size(...)."""
+        step_x, step_y, tan_x, tan_y = pixel_size[0], pixel_size[1], pixel_size[2], pixel_size[3]
+        return vec3(1.0, tan_x - (ix + 0.5) * step_x, tan_y - (iy + 0.5) * step_y)
+
+    @ti.func
+    def _pixel_size(self, height, width, tan_x) -> vec4:
+        """(pixel width, pixel height, tan of half the horizontal and vertical field of view) on
+        the image plane at unit depth, for square pixels and tan(hfov / 2) = tan_x."""
         tan_y = tan_x * height / width
-        img_x = (2.0 * (ix + 0.5) / width - 1.0) * tan_x
-        img_y = (2.0 * (iy + 0.5) / height - 1.0) * tan_y
-        return vec3(1.0, -img_x, -img_y)
+        return vec4(2.0 * tan_x / width, 2.0 * tan_y / height, tan_x, tan_y)
 
     @ti.func
     def _cache_camera(self, i_b, poses: ti.template(), use_vehicle_camera):
@@ -461,9 +466,8 @@ class World:
         cam_rot = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
         cam_pos = ti.Vector(self.p.camera_position)
         for iy, ix in ti.ndrange(height, width):
-            direction = cam_rot @ self._pixel_ray(
-                iy, ix, height, width, ti.tan(0.5 * self.p.camera_hfov)
-            )
+            pixel_size = self._pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
+            direction = cam_rot @ self._pixel_ray(iy, ix, pixel_size)
             t = raycast.NO_HIT
             for c in range(self.num_capsules):
                 cap_a = self.capsule_a[c]
@@ -492,17 +496,16 @@ class World:
         width = out.shape[2]
         for i_b in range(self.num_envs):
             self._cache_camera(i_b, poses, use_vehicle_camera)
-        tan_x = ti.tan(0.5 * self.p.camera_hfov)
+        pixel_size = self._pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
+        inv_far = 1.0 / self.p.camera_far
         # rows in parallel, pixels of a row in sequence: a flat (env, row, column) range would
         # divide by the runtime image size at every pixel, which costs more than the ray
         for i_b, iy in ti.ndrange(self.num_envs, height):
             for ix in range(width):
-                z, _ = self._cast(
-                    i_b, self._pixel_ray(iy, ix, height, width, tan_x), 1 - use_vehicle_camera
-                )
+                z, _ = self._cast(i_b, self._pixel_ray(iy, ix, pixel_size), 1 - use_vehicle_camera)
                 if use_vehicle_camera != 0:
                     z = ti.min(z, self_view[iy, ix])
-                value = ti.min(z / self.p.camera_far, 1.0)
+                value = ti.min(z * inv_far, 1.0)
                 if z < self.p.camera_near:
                     value = 0.0
                 out[i_b, iy, ix] = value
