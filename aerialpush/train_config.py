@@ -76,7 +76,7 @@ def _agent(
     horizon,
     starts,
     terminations=True,
-    **lrs,
+    **rest,
 ) -> DreamerConfig:
     return DreamerConfig(
         world_model=WorldModelConfig(
@@ -86,7 +86,7 @@ def _agent(
             learn_terminations=terminations,
         ),
         behavior=BehaviorConfig(units=units, horizon=horizon, imagine_starts=starts),
-        **lrs,
+        **rest,
     )
 
 
@@ -127,11 +127,12 @@ PRESETS: dict[str, TrainConfig] = {
         # completed goals, the same run seeded with 64,000 scripted steps did not
         eval_every=50_000,
     ),
-    # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model
+    # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model, bfloat16
+    # compute as the reference
     "paper": TrainConfig(
         preset="paper",
         env=EnvConfig(num_envs=32, depth=True, depth_size=64),
-        agent=_agent(2048, 256, 32, 16, 256, 32, 15, 0),
+        agent=_agent(2048, 256, 32, 16, 256, 32, 15, 0, precision="bf16"),
         device="cuda",
         train_every=32,
         replay_capacity=2_000_000,

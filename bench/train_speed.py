@@ -4,7 +4,8 @@ peak resident memory. Each case runs in its own process (a clean peak-memory rea
 
 Besides the presets, `size1m-*` cases measure the reference point of the issue: a size1m-like
 model (deter 512, hidden 64, 32x4 latents, units 64), batch 16 x 64, imagination horizon 15 from
-all 1024 states, with either actor gradient, state only or with 64x64 depth.
+all 1024 states, with either actor gradient, state only or with 64x64 depth, in float32; `-bf16`
+under bfloat16 autocast, `-256starts` imagining from the last 16 states of each sequence.
 
     python bench/train_speed.py               # every case, writes bench/results/train_speed.{json,md}
     python bench/train_speed.py --case cpu    # one case, prints its JSON line
@@ -34,16 +35,26 @@ SIZE1M = [
     "env.num_envs=16",
     "train_every=16",
 ]
+DYNAMICS = "agent.behavior.actor_grad=dynamics"
+REINFORCE = "agent.behavior.actor_grad=reinforce"
+BF16 = "agent.precision=bf16"
+STARTS_256 = "agent.behavior.imagine_starts=16"
 CASES: dict[str, tuple[str, list[str]]] = {
     "debug": ("debug", []),
     "cpu": ("cpu", []),
     "paper": ("paper", []),
-    "size1m-state-dynamics": ("cpu", SIZE1M),
-    "size1m-state-reinforce": ("cpu", [*SIZE1M, "agent.behavior.actor_grad=reinforce"]),
-    "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true"]),
-    "size1m-depth-reinforce": (
+    "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
+    "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
+    "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),
+    "size1m-depth-reinforce": ("cpu", [*SIZE1M, "env.depth=true", REINFORCE]),
+    # bfloat16 autocast (agent.precision=bf16)
+    "size1m-state-reinforce-bf16": ("cpu", [*SIZE1M, REINFORCE, BF16]),
+    "size1m-depth-reinforce-bf16": ("cpu", [*SIZE1M, "env.depth=true", REINFORCE, BF16]),
+    # and imagination from 256 of the 1024 replayed states (the last 16 of each sequence)
+    "size1m-state-reinforce-bf16-256starts": ("cpu", [*SIZE1M, REINFORCE, BF16, STARTS_256]),
+    "size1m-depth-reinforce-bf16-256starts": (
         "cpu",
-        [*SIZE1M, "env.depth=true", "agent.behavior.actor_grad=reinforce"],
+        [*SIZE1M, "env.depth=true", REINFORCE, BF16, STARTS_256],
     ),
 }
 

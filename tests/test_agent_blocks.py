@@ -46,7 +46,8 @@ def test_replay_sequences_are_contiguous_in_time_per_env():
         SequenceReplay(spec, 1, 1, 10).sample(1, 4)
 
 
-def test_world_model_loss_decreases_on_a_fixed_batch():
+@pytest.mark.parametrize("bf16", [False, True])
+def test_world_model_loss_decreases_on_a_fixed_batch(bf16):
     from aerialpush.agent.rssm import RSSMConfig
     from aerialpush.agent.world_model import WorldModel, WorldModelConfig
 
@@ -73,11 +74,15 @@ def test_world_model_loss_decreases_on_a_fixed_batch():
     }
     batch["is_first"][0] = True
     opt = torch.optim.Adam(wm.parameters(), lr=3e-3)
-    first, posts, metrics = wm.loss(batch)
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)  # Dreamer.autocast
+    with autocast:
+        first, posts, metrics = wm.loss(batch)
     assert posts["deter"].shape == (T, B, 32)
     assert {"wm/kl", "wm/vector", "wm/depth", "wm/reward", "wm/continue"} <= set(metrics)
+    assert first.dtype == torch.float32
     for _ in range(60):
-        loss, _, _ = wm.loss(batch)
+        with autocast:
+            loss, _, _ = wm.loss(batch)
         opt.zero_grad()
         loss.backward()
         opt.step()

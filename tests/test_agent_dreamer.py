@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from aerialpush.agent.behavior import BehaviorConfig
@@ -12,20 +13,22 @@ from aerialpush.agent.world_model import WorldModelConfig
 from tests.point_mass import PointMass
 
 
-def _small_agent(env):
+def _small_agent(env, precision="fp32"):
     cfg = DreamerConfig(
         world_model=WorldModelConfig(
             rssm=RSSMConfig(deter=32, hidden=32, groups=4, classes=4), units=32
         ),
         behavior=BehaviorConfig(units=32, horizon=5),
+        precision=precision,
     )
     return Dreamer(env.obs_space, env.action_dim, env.num_envs, cfg)
 
 
-def test_collect_train_and_act():
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_collect_train_and_act(precision):
     torch.manual_seed(0)
     env = PointMass(4)
-    agent = _small_agent(env)
+    agent = _small_agent(env, precision)
     replay = SequenceReplay(env.obs_space, env.action_dim, env.num_envs, capacity=200)
     obs, prev = env.reset(), torch.zeros(4, 2)
     for _ in range(60):
@@ -42,6 +45,13 @@ def test_collect_train_and_act():
         not torch.equal(a, b)
         for a, b in zip(before, agent.behavior.actor.parameters(), strict=True)
     )
+    # parameters, optimiser state and the losses stay float32 under bfloat16 autocast
+    assert all(p.dtype == torch.float32 for p in agent.world_model.parameters())
+
+
+def test_unknown_precision_is_rejected():
+    with pytest.raises(ValueError, match="precision"):
+        DreamerConfig(precision="fp8")
 
 
 def test_recurrent_state_resets_on_is_first():

@@ -48,16 +48,16 @@ class TwoHot:
 
     def mean(self, logits: torch.Tensor) -> torch.Tensor:
         """[..., bins] logits -> [...] predicted values."""
-        return symexp((logits.softmax(-1) * self.bins).sum(-1))
+        return symexp((logits.float().softmax(-1) * self.bins).sum(-1))
 
     def loss(self, logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """Cross-entropy against the two-hot encoding of y, [...]."""
-        return -(self.encode(y) * logits.log_softmax(-1)).sum(-1)
+        return -(self.encode(y) * logits.float().log_softmax(-1)).sum(-1)
 
 
 def unimix_probs(logits: torch.Tensor, unimix: float = 0.01) -> torch.Tensor:
-    """Softmax mixed with a uniform distribution: (1 - u) softmax + u / K."""
-    probs = logits.softmax(-1)
+    """Softmax mixed with a uniform distribution: (1 - u) softmax + u / K (float32)."""
+    probs = logits.float().softmax(-1)
     return (1.0 - unimix) * probs + unimix / logits.shape[-1]
 
 
@@ -95,8 +95,8 @@ class BoundedNormal:
         min_std: float = 0.1,
         max_std: float = 1.0,
     ):
-        self.mean = torch.tanh(raw_mean)
-        self.std = (max_std - min_std) * torch.sigmoid(raw_std + 2.0) + min_std
+        self.mean = torch.tanh(raw_mean.float())
+        self.std = (max_std - min_std) * torch.sigmoid(raw_std.float() + 2.0) + min_std
         self.normal = torch.distributions.Normal(self.mean, self.std)
 
     def sample(self) -> torch.Tensor:

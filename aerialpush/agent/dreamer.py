@@ -25,6 +25,14 @@ class DreamerConfig:
     critic_lr: float = 3e-5
     grad_clip: float = 100.0
     adam_eps: float = 1e-8
+    # "bf16": forward passes under bfloat16 autocast (matmuls and convolutions in bfloat16,
+    # parameters, optimiser and losses in float32), as the reference's bfloat16 compute;
+    # "fp32": everything in float32
+    precision: str = "fp32"
+
+    def __post_init__(self):
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
 
 
 class Dreamer:
@@ -88,6 +96,12 @@ class Dreamer:
             self.actor_opt.load_state_dict(state["actor_opt"])
             self.critic_opt.load_state_dict(state["critic_opt"])
 
+    def autocast(self):
+        """The mixed-precision context of the forward passes (see DreamerConfig.precision)."""
+        return torch.autocast(
+            self.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"
+        )
+
     def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
         batch = {k: v.to(self.device) for k, v in batch.items()}
@@ -98,7 +112,8 @@ class Dreamer:
     def update_world_model(self, batch: dict[str, torch.Tensor]) -> tuple[dict, dict[str, float]]:
         """One world-model step on a batch on the agent's device; returns the posterior states
         [T, B, ...] (the imagination starts) and metrics."""
-        model_loss, posts, metrics = self.world_model.loss(batch)
+        with self.autocast():
+            model_loss, posts, metrics = self.world_model.loss(batch)
         self.model_opt.zero_grad(set_to_none=True)
         model_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), self.config.grad_clip)
@@ -108,7 +123,8 @@ class Dreamer:
 
     def update_behavior(self, posts: dict[str, torch.Tensor]) -> dict[str, float]:
         """One actor and critic step in imagination from posterior states."""
-        actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts)
+        with self.autocast():
+            actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         # each loss reaches only its own network (the actor's may flow through the model)
@@ -137,12 +153,13 @@ class RecurrentActor:
     def act(self, obs: dict[str, torch.Tensor], explore: bool = True) -> torch.Tensor:
         agent = self.agent
         inputs = {k: obs[k].to(agent.device) for k in agent.world_model.input_keys}
-        embed = agent.world_model.encode(inputs)
         is_first = obs["is_first"].to(agent.device).bool()
-        self.state, _ = agent.world_model.rssm.obs_step(
-            self.state, self.prev_action, embed, is_first
-        )
-        dist = agent.behavior.policy(agent.world_model.rssm.feat(self.state))
-        action = dist.sample() if explore else dist.mode()
+        with agent.autocast():
+            embed = agent.world_model.encode(inputs)
+            self.state, _ = agent.world_model.rssm.obs_step(
+                self.state, self.prev_action, embed, is_first
+            )
+            dist = agent.behavior.policy(agent.world_model.rssm.feat(self.state))
+            action = dist.sample() if explore else dist.mode()
         self.prev_action = action
         return action.cpu()

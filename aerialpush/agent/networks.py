@@ -37,15 +37,16 @@ class ConvEncoder(nn.Module):
                 nn.SiLU(),
             ]
             c_in, c_out = c_out, c_out * 2
-        self.net = nn.Sequential(*blocks, nn.Flatten())
+        self.net = nn.Sequential(*blocks, nn.Flatten()).to(memory_format=torch.channels_last)
         self.out_dim = c_in * 16
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.net(images - 0.5)
+        # channels-last: oneDNN's convolutions (forward and backward) run faster on CPU
+        return self.net((images - 0.5).contiguous(memory_format=torch.channels_last))
 
 
 class ConvDecoder(nn.Module):
-    """[B, in_dim] features -> [B, C, S, S] images (the mirror of ConvEncoder)."""
+    """[B, in_dim] features -> [B, C, S, S] float32 images (the mirror of ConvEncoder)."""
 
     def __init__(self, in_dim: int, size: int, channels: int = 1, depth: int = 16):
         super().__init__()
@@ -61,8 +62,8 @@ class ConvDecoder(nn.Module):
             if not last:
                 blocks += [nn.GroupNorm(1, c_out), nn.SiLU()]
             c = c_out
-        self.net = nn.Sequential(*blocks)
+        self.net = nn.Sequential(*blocks).to(memory_format=torch.channels_last)
 
     def forward(self, feat: torch.Tensor) -> torch.Tensor:
         x = self.linear(feat).view(-1, *self.start)
-        return self.net(x) + 0.5
+        return self.net(x.contiguous(memory_format=torch.channels_last)).float() + 0.5

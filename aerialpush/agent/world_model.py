@@ -110,7 +110,7 @@ class WorldModel(nn.Module):
         losses["kl"] = kl
         if self.vector_keys:
             target = symlog(torch.cat([batch[k] for k in self.vector_keys], -1))
-            losses["vector"] = ((self.vec_dec(feat) - target) ** 2).sum(-1)
+            losses["vector"] = ((self.vec_dec(feat).float() - target) ** 2).sum(-1)
         for k in self.image_keys:
             img = batch[k]
             pred = self.img_decs[k](feat.reshape(-1, feat.shape[-1])).view(img.shape)
@@ -121,7 +121,7 @@ class WorldModel(nn.Module):
         else:
             cont_target = torch.ones_like(batch["reward"])
         losses["continue"] = F.binary_cross_entropy_with_logits(
-            self.cont_head(feat)[..., 0], cont_target, reduction="none"
+            self.cont_head(feat)[..., 0].float(), cont_target, reduction="none"
         )
         total = sum(v.mean() for v in losses.values())
         metrics = {f"wm/{k}": v.mean().item() for k, v in losses.items()}
