@@ -55,24 +55,18 @@ def evaluate_task(
     config: EvalConfig,
     make_policy: Callable[[PushEnv], Policy],
     progress: Progress | None = None,
+    envs: dict | None = None,
 ) -> list[dict]:
-    """Run one task at every friction; returns one result row per friction."""
-    frictions = config.frictions
-    mu = tuple(float(m) for m in frictions for _ in range(config.envs))
-    env_config = EnvConfig(
-        num_envs=len(mu),
-        task=task,
-        friction=mu,
-        depth=False,
-        eval_mode=True,
-        seed=config.seed,
-        episode_seconds=config.seconds,
-        sim=config.sim,
-    )
-    env = PushEnv(env_config)
+    """Run one task at every friction; returns one result row per friction.
+
+    envs: an optional cache of evaluation envs, filled on first use and reused by later calls
+    with the same config (training's periodic evaluation: the kernels compile and the Taichi
+    fields are allocated once, not at every evaluation). A reused env draws new random goals.
+    """
+    env = _eval_env(task, config, 0, envs)
     policy = make_policy(env)
     if policy.needs_depth:  # the policy decides whether it needs depth images (and their size)
-        env = PushEnv(env_config.replace(depth=True, depth_size=getattr(policy, "depth_size", 64)))
+        env = _eval_env(task, config, getattr(policy, "depth_size", 64), envs)
         policy = make_policy(env)
     steps = env.config.episode_steps
     bar = progress.add_task(f"{task}", total=steps) if progress is not None else None
@@ -86,6 +80,7 @@ def evaluate_task(
         finished |= obs["is_last"]
         if progress is not None:
             progress.advance(bar)
+    frictions = config.frictions
     per_friction = goals.view(len(frictions), config.envs)
     rows = []
     for k, m in enumerate(frictions):
@@ -101,6 +96,31 @@ def evaluate_task(
             }
         )
     return rows
+
+
+def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None) -> PushEnv:
+    """The batched evaluation env of a task (N = envs x frictions), depth images when
+    depth_size > 0, from the cache when it holds one."""
+    key = (task, depth_size)
+    if cache is not None and key in cache:
+        return cache[key]
+    mu = tuple(float(m) for m in config.frictions for _ in range(config.envs))
+    env = PushEnv(
+        EnvConfig(
+            num_envs=len(mu),
+            task=task,
+            friction=mu,
+            depth=depth_size > 0,
+            depth_size=depth_size or EnvConfig().depth_size,
+            eval_mode=True,
+            seed=config.seed,
+            episode_seconds=config.seconds,
+            sim=config.sim,
+        )
+    )
+    if cache is not None:
+        cache[key] = env
+    return env
 
 
 def evaluate(

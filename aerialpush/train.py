@@ -68,8 +68,11 @@ class ScriptedPrefill:
         return (action + noise).clamp(-1.0, 1.0)
 
 
-def evaluate_agent(agent: Dreamer, config: TrainConfig) -> dict[str, float]:
-    """Greedy policy on both tasks at config.eval_frictions: mean goals per episode."""
+def evaluate_agent(
+    agent: Dreamer, config: TrainConfig, envs: dict | None = None
+) -> dict[str, float]:
+    """Greedy policy on both tasks at config.eval_frictions: mean goals per episode. envs: a
+    cache of evaluation envs reused across calls (see evaluate_task)."""
     eval_config = EvalConfig(
         policy="checkpoint",
         frictions=config.eval_frictions,
@@ -79,7 +82,9 @@ def evaluate_agent(agent: Dreamer, config: TrainConfig) -> dict[str, float]:
     )
     metrics = {}
     for task in eval_config.tasks:
-        rows = evaluate_task(task, eval_config, lambda env: AgentPolicy(agent, env, config.env))
+        rows = evaluate_task(
+            task, eval_config, lambda env: AgentPolicy(agent, env, config.env), envs=envs
+        )
         for row in rows:
             metrics[f"eval/{task}/goals_mu{row['friction']:g}"] = row["completions_mean"]
         metrics[f"eval/{task}/goals"] = sum(r["completions_mean"] for r in rows) / len(rows)
@@ -108,10 +113,10 @@ def _save(
     )
 
 
-def _evaluate(logdir, config, agent, trainer, obs_space, log) -> dict[str, float]:
+def _evaluate(logdir, config, agent, trainer, obs_space, log, envs) -> dict[str, float]:
     """Evaluate, log, and keep the policy as `snapshots/step_<env steps>.pt` (weights only), so
     that SPEC 9's checkpoint selection (the first that completes a goal) can be made later."""
-    result = evaluate_agent(agent, config)
+    result = evaluate_agent(agent, config, envs)
     steps = trainer.counters.env_steps
     log.write(steps, {**result, "hours": trainer.counters.seconds / 3600})
     (logdir / SNAPSHOTS).mkdir(exist_ok=True)
@@ -203,6 +208,7 @@ def train(
         else math.inf
     ]
     last_eval: dict[str, float] = {}
+    eval_envs: dict = {}  # built at the first evaluation, reused by the later ones
     episodes: list[dict[str, float]] = []
     columns = (
         TextColumn("[bold]train"),
@@ -244,7 +250,7 @@ def train(
                 clock.update(log=now, updates=t.counters.updates)
             if t.counters.env_steps >= next_eval[0]:
                 next_eval[0] += config.eval_every
-                last_eval = _evaluate(logdir, config, agent, t, env.obs_space, log)
+                last_eval = _evaluate(logdir, config, agent, t, env.obs_space, log, eval_envs)
                 clock["eval_at"] = t.counters.env_steps
             if now - clock["checkpoint"] >= config.checkpoint_every:
                 _save(logdir / LATEST, config, agent, t, env.obs_space)
@@ -260,7 +266,7 @@ def train(
         and config.eval_every
         and clock.get("eval_at") != trainer.counters.env_steps
     ):
-        last_eval = _evaluate(logdir, config, agent, trainer, env.obs_space, log)
+        last_eval = _evaluate(logdir, config, agent, trainer, env.obs_space, log, eval_envs)
     log.close()
     summary = {
         "counters": asdict(trainer.counters),

@@ -1,5 +1,6 @@
-"""Where one env step's time goes: contact solver sweeps, the rest of the physics substep, the
-torch task logic, and the depth render. Writes bench/results/profile.json.
+"""Where one env step's time goes: contact solver sweeps and the rest of the physics substep (at
+hover), then, under random actions, the physics, the depth render and the torch task logic of
+`PushEnv.step`. Writes bench/results/profile.json.
 
     python bench/profile_step.py [--envs 1024]
 """
@@ -26,6 +27,19 @@ def _time(fn, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats
 
 
+def _time_calls(obj, name: str, totals: dict, key: str) -> None:
+    """Wrap obj.name so that the seconds spent in it accumulate in totals[key]."""
+    inner = getattr(obj, name)
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        result = inner(*args, **kwargs)
+        totals[key] += time.perf_counter() - start
+        return result
+
+    setattr(obj, name, timed)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=1024)
@@ -45,21 +59,32 @@ def main() -> None:
     per_sweep = (t8 - t1) / 7
     out["ns_per_env_substep_per_sweep"] = 1e6 * per_sweep / (20 * n)
     out["ns_per_env_substep_without_solver_sweeps"] = 1e6 * (t1 - per_sweep) / (20 * n)
-    # the full env step, state only and with depth
+    # the full env step under random actions, split by timing the physics and the render inside it
     for depth in (False, True):
         env = ap.PushEnv(ap.EnvConfig(num_envs=n, depth=depth, seed=0))
+        parts = {"physics": 0.0, "render": 0.0}
+        _time_calls(env.sim, "step", parts, "physics")
+        _time_calls(env.sim, "render_depth", parts, "render")
+        g = torch.Generator().manual_seed(0)
         env.reset()
-        action = torch.zeros(n, 4)
-        key = "env_step_ms_depth" if depth else "env_step_ms_state"
-        out[key] = 1000 * _time(lambda env=env, a=action: env.step(a), max(3, args.repeats // 4))
+        for _ in range(10):  # compile, and leave the start state
+            env.step(torch.rand(n, 4, generator=g) * 2 - 1)
+        parts["physics"] = parts["render"] = 0.0
+        steps = max(5, args.repeats // 2)
+        start = time.perf_counter()
+        for _ in range(steps):
+            env.step(torch.rand(n, 4, generator=g) * 2 - 1)
+        total = 1000 * (time.perf_counter() - start) / steps
+        key = "depth" if depth else "state"
+        out[f"random_actions_{key}"] = {
+            "env_step_ms": total,
+            "physics_ms": 1000 * parts["physics"] / steps,
+            "render_ms": 1000 * parts["render"] / steps,
+            "task_logic_ms": total - 1000 * (parts["physics"] + parts["render"]) / steps,
+        }
         if depth:
-            out["render_ms"] = 1000 * _time(
-                lambda env=env: env.sim.render_depth(64), args.repeats // 4
-            )
-            out["rays_per_s"] = n * 64 * 64 / (out["render_ms"] / 1000)
-        print(f"{key}: {out[key]:.2f} ms", flush=True)
-    default = out["physics_ms_per_env_step"][ap.SimConfig().solver_iterations]
-    out["task_logic_ms_per_env_step"] = out["env_step_ms_state"] - default
+            out["rays_per_s"] = n * 64 * 64 / (parts["render"] / steps)
+        print(key, json.dumps(out[f"random_actions_{key}"]), flush=True)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "profile.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))

@@ -120,3 +120,22 @@ def test_rssm_shapes_and_reset_on_is_first():
     assert torch.allclose(posts["deter"][3, 0], posts["deter"][0, 0], atol=1e-6)
     assert torch.allclose(posts["logits"][3, 0], posts["logits"][0, 0], atol=1e-6)
     assert not torch.allclose(posts["deter"][3, 1], posts["deter"][0, 1])
+
+
+def test_rssm_observe_matches_stepping_obs_step():
+    """observe (prior head after the loop, split first layer) = obs_step fed the same samples."""
+    torch.manual_seed(0)
+    rssm = RSSM(RSSMConfig(deter=32, hidden=16, groups=4, classes=3), embed_dim=8, action_dim=4)
+    T, B = 6, 3
+    embed, actions = torch.randn(T, B, 8), torch.randn(T, B, 4)
+    is_first = torch.zeros(T, B, dtype=torch.bool)
+    is_first[0] = True
+    is_first[4, 1] = True
+    posts, priors = rssm.observe(embed, actions, is_first)
+    state = rssm.initial(B)
+    for t in range(T):
+        post, prior = rssm.obs_step(state, actions[t], embed[t], is_first[t])
+        assert torch.allclose(post["deter"], posts["deter"][t], atol=1e-5)
+        assert torch.allclose(post["logits"], posts["logits"][t], atol=1e-5)
+        assert torch.allclose(prior["logits"], priors["logits"][t], atol=1e-5)
+        state = {**post, "stoch": posts["stoch"][t]}  # continue from observe's sample

@@ -5,6 +5,7 @@ Reference returns over 50-step episodes from starts uniform in [-1, 1]^2: random
 -77, zero action about -38, a good policy about -15.
 """
 
+import pytest
 import torch
 
 from aerialpush.agent.behavior import BehaviorConfig
@@ -38,7 +39,8 @@ def zero_return(episodes: int = 32, seed: int = 99) -> float:
     return float(total.mean())
 
 
-def test_dreamer_learns_point_mass():
+@pytest.mark.parametrize("precision", ["fp32", pytest.param("bf16", marks=pytest.mark.slow)])
+def test_dreamer_learns_point_mass(precision):
     torch.manual_seed(0)
     env = PointMass(8, seed=0)
     config = DreamerConfig(
@@ -49,6 +51,7 @@ def test_dreamer_learns_point_mass():
         model_lr=3e-4,
         actor_lr=1e-4,
         critic_lr=3e-4,
+        precision=precision,
     )
     agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config)
     replay = SequenceReplay(env.obs_space, env.action_dim, env.num_envs, capacity=5000)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from aerialpush.agent.distributions import categorical_kl, straight_through_sample, unimix_probs
@@ -109,12 +110,32 @@ class RSSM(nn.Module):
 
     def observe(self, embed, actions, is_first, state=None):
         """embed [T, B, E], actions [T, B, A] (the action before each observation), is_first
-        [T, B] -> (posts, priors), dicts of [T, B, ...]."""
-        state = state or self.initial(embed.shape[1], embed.device)
-        posts, priors = [], []
-        for t in range(embed.shape[0]):
-            state, prior = self.obs_step(state, actions[t], embed[t], is_first[t])
-            posts.append(state)
-            priors.append(prior)
-        stack = lambda seq: {k: torch.stack([s[k] for s in seq]) for k in seq[0]}  # noqa: E731
-        return stack(posts), stack(priors)
+        [T, B] -> (posts, priors): posts {deter, stoch, logits} and priors {deter, logits}, each
+        [T, B, ...].
+
+        The same steps as `obs_step`, with the work that does not feed the recurrence taken out
+        of the loop over time: the prior head runs once on all steps' deter afterwards (the prior
+        sample is not needed here), and the embedding's share of the posterior head's first
+        layer is one matmul for all steps."""
+        c = self.config
+        T, B = embed.shape[:2]
+        state = state or self.initial(B, embed.device)
+        first = self.post_head[0]
+        w_deter, w_embed = first.weight[:, : c.deter], first.weight[:, c.deter :]
+        embed_part = F.linear(embed, w_embed, first.bias)  # [T, B, hidden]
+        deter, stoch = state["deter"], state["stoch"]
+        deters, stochs, logits = [], [], []
+        for t in range(T):
+            keep = (~is_first[t]).to(embed.dtype)[:, None]
+            deter, stoch = deter * keep, stoch * keep[..., None]
+            x = self.inp(torch.cat([stoch.flatten(-2), actions[t] * keep], -1))
+            deter = self.gru(x, deter)
+            hidden = F.linear(deter, w_deter) + embed_part[t]
+            logits.append(self.post_head[1:](hidden).view(B, c.groups, c.classes))
+            stoch = self._sample(logits[-1])
+            deters.append(deter)
+            stochs.append(stoch)
+        deter_all = torch.stack(deters)
+        posts = {"deter": deter_all, "stoch": torch.stack(stochs), "logits": torch.stack(logits)}
+        prior_logits = self.prior_head(deter_all).view(T, B, c.groups, c.classes)
+        return posts, {"deter": deter_all, "logits": prior_logits}

@@ -96,7 +96,12 @@ class WorldModel(nn.Module):
         mean loss, the posterior states [T, B, ...] (for imagination) and metrics."""
         self.two_hot.to(batch["reward"].device)
         embed = self.encode(batch)
-        posts, priors = self.rssm.observe(embed, batch["action"], batch["is_first"])
+        # the scan over time runs in float32 even under bfloat16 autocast: at 16 sequences per
+        # step its matmuls are too small to gain, and the casts cost more (bench/train_speed.py)
+        with torch.autocast(embed.device.type, enabled=False):
+            posts, priors = self.rssm.observe(
+                embed.float(), batch["action"].float(), batch["is_first"]
+            )
         feat = self.rssm.feat(posts)
         losses = {}
         kl, dyn, rep = kl_loss(
