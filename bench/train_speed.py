@@ -3,7 +3,8 @@ steps per second while training (collection + updates at the preset's train rati
 peak resident memory. Each case runs in its own process (a clean peak-memory reading).
 
 Besides the presets, `size1m-*` cases measure the reference point of the issue: a size1m-like
-model (deter 512, hidden 64, 32x4 latents, units 64), batch 16 x 64, imagination horizon 15 from
+model (deter 512, hidden 64, 32x4 latents, units 64, CNN depth 4 as the reference's size1m;
+`-cnn16`: depth 16), batch 16 x 64, imagination horizon 15 from
 all 1024 states, with either actor gradient, state only or with 64x64 depth, in float32; `-bf16`
 under bfloat16 autocast, `-256starts` imagining from the last 16 states of each sequence.
 
@@ -30,6 +31,7 @@ SIZE1M = [
     "agent.world_model.rssm.hidden=64",
     "agent.world_model.rssm.classes=4",
     "agent.world_model.units=64",
+    "agent.world_model.cnn_depth=4",  # the reference's size1m: CNN depth 4
     "agent.behavior.units=64",
     "agent.behavior.imagine_starts=0",
     "env.num_envs=16",
@@ -43,6 +45,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "debug": ("debug", []),
     "cpu": ("cpu", []),
     "paper": ("paper", []),
+    "cpu-bf16": ("cpu", [BF16]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),
@@ -50,6 +53,11 @@ CASES: dict[str, tuple[str, list[str]]] = {
     # bfloat16 autocast (agent.precision=bf16)
     "size1m-state-reinforce-bf16": ("cpu", [*SIZE1M, REINFORCE, BF16]),
     "size1m-depth-reinforce-bf16": ("cpu", [*SIZE1M, "env.depth=true", REINFORCE, BF16]),
+    # with a 4x wider CNN (first layer 16 channels, the `cpu` preset's)
+    "size1m-depth-reinforce-bf16-cnn16": (
+        "cpu",
+        [*SIZE1M, "env.depth=true", REINFORCE, BF16, "agent.world_model.cnn_depth=16"],
+    ),
     # and imagination from 256 of the 1024 replayed states (the last 16 of each sequence)
     "size1m-state-reinforce-bf16-256starts": ("cpu", [*SIZE1M, REINFORCE, BF16, STARTS_256]),
     "size1m-depth-reinforce-bf16-256starts": (
