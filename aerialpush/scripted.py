@@ -9,7 +9,8 @@ same action mapping and Lee velocity controller as an agent's (SPEC 4). Per env,
    point while yawing onto the push direction. A tip below the cube's top next to the cube climbs
    before it moves sideways (it never sweeps through the cube).
 2. `descend`: once there and aligned, lower the tip to `push_height` (a little below the cube's
-   mid-height), slowly enough not to overshoot into the table.
+   mid-height), slowly enough not to overshoot into the table; the push starts once the tip is
+   within `at_height_tol` of that height and nearly still (it need not creep back exactly).
 3. `push`: move along the push direction u at a speed that tapers near the goal and near a table
    edge ahead, ramped (a sudden speed-up pitches the vehicle and dips the tip), plus a sideways
    correction that keeps the tip on its push line.
@@ -82,7 +83,10 @@ class ScriptedConfig:
     height_gain: float = 3.0  # 1/s, tip height error -> climb rate
     max_climb: float = 0.5  # m/s
     max_descent: float = 0.3  # m/s
-    settled_climb: float = 0.05  # m/s, vertical speed below which a descent counts as finished
+    # a descent overshoots push_height by ~0.025 m and creeps back: accepting the push within a
+    # tolerance below (the touching band ignores such errors) saves ~1 s per push
+    settled_climb: float = 0.1  # m/s, vertical speed below which a descent counts as finished
+    at_height_tol: float = 0.025  # m, tip height error to push_height that finishes a descent
     yaw_gain: float = 2.0  # 1/s, yaw error -> yaw rate
     aligned_position: float = 0.03  # m, xy error to accept the pre-push point
     aligned_yaw: float = 0.12  # rad
@@ -228,7 +232,7 @@ class ScriptedPusher:
         aligned = (xy_err < c.aligned_position) & (yaw_err.abs() < c.aligned_yaw)
         phase = torch.where((phase == APPROACH) & aligned, DESCEND, phase)
         settled = raw[:, 0, 9].abs() < c.settled_climb  # the descent has stopped
-        at_height = ((tip[:, 2] - c.push_height).abs() < 0.015) & settled
+        at_height = ((tip[:, 2] - c.push_height).abs() < c.at_height_tol) & settled
         phase = torch.where((phase == DESCEND) & at_height, PUSH, phase)
         self.phase = phase
         pushing = phase == PUSH

@@ -29,7 +29,7 @@ def _run(task: str, friction: float, seconds: float, num_envs: int = 2):
 def test_scripted_pusher_completes_alternating_goals():
     goals, pushed = _run("alternating", 0.2, 40.0)
     assert pushed.all()
-    assert (goals >= 3).all(), goals  # measured: 11 per 100 s at mu 0.2 (README)
+    assert (goals >= 3).all(), goals  # measured: 10 per 100 s at mu 0.2 (README)
 
 
 def test_scripted_pusher_reaches_a_random_goal():
