@@ -107,10 +107,10 @@ class ContactSet:
     @ti.func
     def _inv_mass(self, body):
         inv = 0.0
-        if body == 0:
-            inv = self.inv_masses[0]
-        elif body == 1:
-            inv = self.inv_masses[1]
+        if body == bd.VEHICLE:
+            inv = self.inv_masses[bd.VEHICLE]
+        elif body == bd.OBJECT:
+            inv = self.inv_masses[bd.OBJECT]
         return inv
 
     @ti.func

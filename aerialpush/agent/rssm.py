@@ -85,13 +85,16 @@ class RSSM(nn.Module):
     def _sample(self, logits: torch.Tensor) -> torch.Tensor:
         return straight_through_sample(unimix_probs(logits, self.config.unimix))
 
+    def _recur(self, deter, stoch, action) -> torch.Tensor:
+        """h_{t+1} = GRU(h_t, [z_t, a_t]): the recurrent update shared by every step."""
+        return self.gru(self.inp(torch.cat([stoch.flatten(-2), action], -1)), deter)
+
     def img_step(
         self, state: dict[str, torch.Tensor], action: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         """Prior step: s_{t+1} ~ p(. | h_{t+1}), h_{t+1} = GRU(h_t, [z_t, a_t])."""
         c = self.config
-        x = self.inp(torch.cat([state["stoch"].flatten(-2), action], -1))
-        deter = self.gru(x, state["deter"])
+        deter = self._recur(state["deter"], state["stoch"], action)
         logits = self.prior_head(deter).view(-1, c.groups, c.classes)
         return {"deter": deter, "stoch": self._sample(logits), "logits": logits}
 
@@ -128,8 +131,7 @@ class RSSM(nn.Module):
         for t in range(T):
             keep = (~is_first[t]).to(embed.dtype)[:, None]
             deter, stoch = deter * keep, stoch * keep[..., None]
-            x = self.inp(torch.cat([stoch.flatten(-2), actions[t] * keep], -1))
-            deter = self.gru(x, deter)
+            deter = self._recur(deter, stoch, actions[t] * keep)
             hidden = F.linear(deter, w_deter) + embed_part[t]
             logits.append(self.post_head[1:](hidden).view(B, c.groups, c.classes))
             stoch = self._sample(logits[-1])
