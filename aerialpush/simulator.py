@@ -17,11 +17,11 @@ quaternions are (w, x, y, z) and rotate body to world.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 
+from aerialpush.arguments import finite_real, per_env, real_tensor, unit_quaternions, whole_number
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
 from aerialpush.kernels import world as kworld
@@ -46,6 +46,7 @@ class BodyState:
 
 
 TOUCH_NAMES = ("vehicle_object", "vehicle_table", "vehicle_room", "object_table", "object_room")
+MAX_IMAGE_SIZE = 4096  # px, per side of a rendered image
 _BODY_FIELDS = {
     "pos": slice(0, 3),
     "quat": slice(3, 7),
@@ -68,10 +69,15 @@ class Simulator:
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if sim is not None and not isinstance(sim, SimConfig):
+            raise TypeError(f"sim must be a SimConfig, got {type(sim).__name__}")
         self.sim_config = sim or SimConfig()
         self.assets = assets or load_assets()
         self.device = init_taichi(
-            self.sim_config.arch, self.sim_config.cpu_threads, self.sim_config.precision
+            self.sim_config.arch,
+            self.sim_config.cpu_threads,
+            self.sim_config.precision,
+            self.sim_config.optimize_kernels,
         )
         self.dtype = torch_dtype(self.sim_config.precision)
         self.num_envs = num_envs
@@ -142,33 +148,35 @@ class Simulator:
     def set_state(self, mask: torch.Tensor | None = None, **values: torch.Tensor) -> None:
         """Overwrite parts of the state, e.g. `set_state(object_pos=p, object_vel=v)`.
 
-        Keys are BodyState field names (not `touch`); values broadcast to [N, k]. Quaternions are
-        normalised. `mask` [N] bool limits the change to some envs.
+        Keys are BodyState field names (not `touch`); each value is [k] (every env) or [N, k]
+        (k = 3 for positions and velocities, 4 for quaternions and rotor thrusts). Quaternions are
+        normalised (a zero one is an error). `mask` [N] bool limits the change to some envs.
+        Every value is checked before anything changes.
         """
         state = self.raw_state().clone()
         thrust = self._thrust.clone()
         for key, value in values.items():
-            value = self._as_tensor(key, value)
             if key == "rotor_thrust":
-                thrust[:] = value.expand_as(thrust)
+                thrust[:] = per_env(key, self._as_tensor(key, value), self.num_envs, (4,))
                 continue
             body, _, name = key.partition("_")
             if body not in ("vehicle", "object") or name not in _BODY_FIELDS:
-                raise ValueError(f"unknown state field {key!r}")
-            target = state[:, 0 if body == "vehicle" else 1, _BODY_FIELDS[name]]
-            target[:] = value.expand_as(target)
-            if name == "quat" and not torch.all(target.norm(dim=-1) > 0):
-                raise ValueError(f"{key} has a zero quaternion")
+                fields = [f"{b}_{n}" for b in ("vehicle", "object") for n in _BODY_FIELDS]
+                raise ValueError(
+                    f"unknown state field {key!r}; choose from {', '.join(fields)}, rotor_thrust"
+                )
+            sl = _BODY_FIELDS[name]
+            value = per_env(key, self._as_tensor(key, value), self.num_envs, (sl.stop - sl.start,))
+            if name == "quat":
+                unit_quaternions(key, value)  # the kernel normalises; a zero one cannot be
+            state[:, 0 if body == "vehicle" else 1, sl] = value
         self._write(state, thrust, mask)
 
     def _write(self, state: torch.Tensor, thrust: torch.Tensor, mask: torch.Tensor | None) -> None:
         if mask is None:
             mask_i = torch.ones(self.num_envs, dtype=torch.int32, device=self.device)
         else:
-            mask = torch.as_tensor(mask, device=self.device)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"mask must have shape [{self.num_envs}], got {tuple(mask.shape)}")
-            mask_i = mask.to(torch.int32)
+            mask_i = self.env_mask(mask).to(torch.int32)
         self.world.set_state(state.contiguous(), thrust.contiguous(), mask_i.contiguous())
         self._fresh = False
 
@@ -177,21 +185,30 @@ class Simulator:
             self.world.get_state(self._state, self._thrust, self._touch)
             self._fresh = True
 
+    def env_mask(self, mask) -> torch.Tensor:
+        """A [N] bool mask of envs, checked (bool, or integers 0/1)."""
+        if isinstance(mask, torch.Tensor) and (mask.is_complex() or mask.is_floating_point()):
+            raise TypeError(f"mask must be a [{self.num_envs}] bool tensor, got {mask.dtype}")
+        mask = torch.as_tensor(mask, device=self.device)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"mask must have shape [{self.num_envs}], got {list(mask.shape)}")
+        if mask.dtype != torch.bool:
+            if (
+                mask.is_floating_point()
+                or mask.is_complex()
+                or not torch.all((mask == 0) | (mask == 1))
+            ):
+                raise TypeError(f"mask must be a [{self.num_envs}] bool tensor, got {mask.dtype}")
+            mask = mask.bool()
+        return mask
+
     def _as_tensor(self, name: str, value) -> torch.Tensor:
-        t = torch.as_tensor(value, dtype=self.dtype, device=self.device)
-        if not torch.isfinite(t).all():
-            raise ValueError(f"{name} contains non-finite values")
-        return t
+        return real_tensor(name, value, self.dtype, self.device)
 
     # ------------------------------------------------------------------ environment parameters
     def set_friction(self, mu) -> None:
         """Object-table Coulomb friction: a float for all envs or a [N] tensor, each in [0, 2]."""
-        mu = self._as_tensor("friction", mu)
-        mu = mu.expand(self.num_envs) if mu.dim() == 0 else mu
-        if mu.shape != (self.num_envs,):
-            raise ValueError(
-                f"friction must be a float or shape [{self.num_envs}], got {tuple(mu.shape)}"
-            )
+        mu = per_env("friction", self._as_tensor("friction", mu), self.num_envs, ())
         if not torch.all((mu >= 0.0) & (mu <= 2.0)):
             raise ValueError(f"friction must lie in [0, 2], got {mu.tolist()}")
         self._mu = mu.clone()
@@ -204,10 +221,7 @@ class Simulator:
 
     def set_object_force(self, force) -> None:
         """Constant external force on the object's centre, [N, 3] or [3] in N (W), until changed."""
-        force = self._as_tensor("object force", force)
-        force = force.expand(self.num_envs, 3) if force.shape == (3,) else force
-        if force.shape != (self.num_envs, 3):
-            raise ValueError(f"object force must have shape [{self.num_envs}, 3] or [3]")
+        force = per_env("object force", self._as_tensor("object force", force), self.num_envs, (3,))
         self._object_force = force.clone()
         self._upload_env_params()
 
@@ -221,15 +235,9 @@ class Simulator:
 
     def command_velocity(self, velocity, yaw_rate=None) -> None:
         """Velocity controller set point: velocity [N, 3] m/s in the yaw frame, yaw_rate [N] rad/s."""
-        velocity = self._as_tensor("velocity", velocity)
+        velocity = per_env("velocity", self._as_tensor("velocity", velocity), self.num_envs, (3,))
         yaw_rate = torch.zeros(self.num_envs) if yaw_rate is None else yaw_rate
-        yaw_rate = self._as_tensor("yaw_rate", yaw_rate)
-        velocity = velocity.expand(self.num_envs, 3) if velocity.shape == (3,) else velocity
-        yaw_rate = yaw_rate.expand(self.num_envs) if yaw_rate.dim() == 0 else yaw_rate
-        if velocity.shape != (self.num_envs, 3) or yaw_rate.shape != (self.num_envs,):
-            raise ValueError(
-                f"velocity must be [{self.num_envs}, 3] and yaw_rate [{self.num_envs}]"
-            )
+        yaw_rate = per_env("yaw_rate", self._as_tensor("yaw_rate", yaw_rate), self.num_envs, ())
         self._set_command(
             "velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kworld.MODE_VELOCITY
         )
@@ -239,29 +247,26 @@ class Simulator:
         self._set_command("thrust", thrust, kworld.MODE_THRUST)
 
     def _set_command(self, name: str, value, mode: int) -> None:
-        value = self._as_tensor(name, value)
-        value = value.expand(self.num_envs, 4) if value.shape == (4,) else value
-        if value.shape != (self.num_envs, 4):
-            raise ValueError(
-                f"{name} must have shape [{self.num_envs}, 4], got {tuple(value.shape)}"
-            )
+        value = per_env(name, self._as_tensor(name, value), self.num_envs, (4,))
         self._command = value.contiguous().clone()
         self._mode = mode
 
     # ------------------------------------------------------------------ time
     def step(self, n_substeps: int = 1) -> None:
-        """Advance every env by n_substeps physics steps under the current command."""
-        if n_substeps < 1:
-            raise ValueError(f"n_substeps must be >= 1, got {n_substeps}")
-        self.world.advance(self._command, self._mode, int(n_substeps))
+        """Advance every env by n_substeps (a whole number >= 1) physics steps under the current
+        command."""
+        n_substeps = whole_number("n_substeps", n_substeps, 1, 2**31 - 1)
+        self.world.advance(self._command, self._mode, n_substeps)
         self._fresh = False
 
     def advance(self, seconds: float) -> None:
-        """Advance by `seconds` (rounded to whole substeps)."""
+        """Advance by `seconds` (finite, rounded to whole substeps, at least one)."""
+        seconds = finite_real("seconds", seconds)
         n = round(seconds / self.substep)
-        if n < 1 or not math.isfinite(seconds):
+        if n < 1 or n > 2**31 - 1:
             raise ValueError(
-                f"seconds must be at least one substep ({self.substep} s), got {seconds}"
+                f"seconds must be at least one substep ({self.substep} s) and at most "
+                f"{(2**31 - 1) * self.substep:.3g} s, got {seconds}"
             )
         self.step(n)
 
@@ -280,10 +285,30 @@ class Simulator:
     ) -> torch.Tensor:
         """Depth images [N, 1, H, W] in [0, 1]: z-depth / far (0 nearer than near, 1 beyond far).
 
-        camera_pose None: the vehicle camera. Otherwise [N, 7] or [7] (position m, quaternion w x y z)
-        of a camera looking along its +x axis with +z up (the vehicle's cage is then drawn too).
+        size: pixels per side (an int, or (height, width)), each in [1, 4096].
+        camera_pose None: the vehicle camera. Otherwise [N, 7] or [7] (position m, quaternion w x y z,
+        normalised here; a zero one is an error) of a camera looking along its +x axis with +z up
+        (the vehicle's cage is then drawn too).
+        out: optional [N, 1, H, W] contiguous tensor of the simulator's dtype and device to fill.
         """
-        h, w = (size, size) if isinstance(size, int) else size
+        h, w = self._image_size(size)
+        poses = None
+        if camera_pose is not None:
+            poses = per_env(
+                "camera_pose", self._as_tensor("camera_pose", camera_pose), self.num_envs, (7,)
+            )
+            poses = torch.cat([poses[:, :3], unit_quaternions("camera_pose", poses[:, 3:])], 1)
+        if out is not None and (
+            not isinstance(out, torch.Tensor)
+            or tuple(out.shape) != (self.num_envs, 1, h, w)
+            or out.dtype != self.dtype
+            or out.device != self.device
+            or not out.is_contiguous()
+        ):
+            raise ValueError(
+                f"out must be a contiguous {self.dtype} tensor of shape "
+                f"[{self.num_envs}, 1, {h}, {w}] on {self.device}"
+            )
         if out is None:
             out = torch.empty(self.num_envs, 1, h, w, device=self.device, dtype=self.dtype)
         if camera_pose is None:
@@ -291,11 +316,21 @@ class Simulator:
                 out.view(self.num_envs, h, w), self._no_camera_pose, 1, self._self_view(h, w)
             )
         else:
-            poses = self._as_tensor("camera_pose", camera_pose)
-            poses = poses.expand(self.num_envs, 7) if poses.shape == (7,) else poses
-            if poses.shape != (self.num_envs, 7):
-                raise ValueError(f"camera_pose must have shape [{self.num_envs}, 7] or [7]")
             self.world.render_depth(
                 out.view(self.num_envs, h, w), poses.contiguous(), 0, self._self_view(h, w)
             )
         return out
+
+    @staticmethod
+    def _image_size(size) -> tuple[int, int]:
+        """(height, width) from an int or a pair, each a whole number in [1, MAX_IMAGE_SIZE]."""
+        if isinstance(size, (tuple, list)):
+            if len(size) != 2:
+                raise ValueError(f"size must be an int or (height, width), got {size!r}")
+            h, w = size
+        else:
+            h = w = size
+        return (
+            whole_number("size (height)", h, 1, MAX_IMAGE_SIZE),
+            whole_number("size (width)", w, 1, MAX_IMAGE_SIZE),
+        )

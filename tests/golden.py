@@ -1,0 +1,133 @@
+"""Golden trajectories: what the simulator, the env and a fixed-seed debug training produce.
+
+Run as a script in its own process (Taichi and torch each on one thread, so the numbers do not
+depend on the machine's core count):
+
+    python tests/golden.py OUT.pt            # compute and save
+    python tests/golden.py --write           # rewrite tests/golden/golden.pt
+
+`tests/test_golden.py` recomputes them and compares bit for bit with the committed file. A change
+that alters behaviour on purpose rewrites the file in the same commit and says why.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import torch
+
+GOLDEN = Path(__file__).parent / "golden" / "golden.pt"
+FRICTIONS = (0.2, 0.4, 0.6, 0.8)
+ENV_STEPS = 200
+TRAIN_UPDATES = 12
+
+
+def env_goldens() -> dict[str, torch.Tensor]:
+    """States after 200 env steps of the scripted pusher with fixed action noise (both tasks,
+    four frictions: the cube is pushed, so friction matters), the rewards along the way, and
+    depth images from the vehicle camera and from a posed camera."""
+    import aerialpush as ap
+    from aerialpush.policies import ScriptedPolicy
+
+    out: dict[str, torch.Tensor] = {}
+    for task in ("alternating", "random"):
+        cfg = ap.EnvConfig(
+            num_envs=len(FRICTIONS),
+            task=task,
+            friction=FRICTIONS,
+            depth=True,
+            depth_size=32,
+            seed=5,
+            eval_mode=True,
+            sim=ap.SimConfig(cpu_threads=1),
+        )
+        env = ap.PushEnv(cfg)
+        g = torch.Generator().manual_seed(11)
+        obs = env.reset()
+        policy = ScriptedPolicy(env)
+        rewards, depths = [], []
+        for t in range(ENV_STEPS):
+            policy.reset(obs["is_first"])
+            noise = 0.2 * torch.randn(env.num_envs, 4, generator=g)
+            obs = env.step((policy.act(obs, env) + noise).clamp(-1.0, 1.0))
+            rewards.append(obs["reward"].clone())
+            if t % 50 == 49:
+                depths.append(obs["depth"].clone())
+        out[f"{task}/raw_state"] = env.sim.raw_state().clone()
+        out[f"{task}/state_obs"] = obs["state"].clone()
+        out[f"{task}/rewards"] = torch.stack(rewards)
+        out[f"{task}/depth"] = torch.stack(depths)
+        pose = torch.tensor([-1.5, -1.0, 1.6, 0.95, -0.05, 0.12, 0.28])
+        pose[3:] /= pose[3:].norm()
+        out[f"{task}/depth_posed"] = env.sim.render_depth(48, camera_pose=pose).clone()
+    return out
+
+
+def train_goldens() -> dict[str, torch.Tensor]:
+    """Per-update losses of the debug preset (seed 0): prefill, then TRAIN_UPDATES updates."""
+    import dataclasses
+
+    from aerialpush.agent.dreamer import Dreamer
+    from aerialpush.agent.replay import SequenceReplay
+    from aerialpush.config import SimConfig
+    from aerialpush.env import PushEnv
+    from aerialpush.train import replay_spec
+    from aerialpush.train_config import preset
+    from aerialpush.trainer import Trainer
+
+    config = preset("debug")
+    config = dataclasses.replace(config, env=config.env.replace(sim=SimConfig(cpu_threads=1)))
+    torch.manual_seed(config.seed)
+    env = PushEnv(config.env.replace(seed=config.seed))
+    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, config.device)
+    replay = SequenceReplay(
+        replay_spec(env.obs_space),
+        env.action_dim,
+        env.num_envs,
+        capacity=config.replay_capacity // env.num_envs,
+    )
+    generator = torch.Generator().manual_seed(config.seed)
+    trainer = Trainer(
+        env, agent, replay, config.batch, config.seq_len, config.train_every, generator
+    )
+    trainer.prefill(
+        config.prefill_steps,
+        lambda obs: torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1,
+    )
+    keys = ("wm/loss", "wm/kl", "wm/reward", "wm/vector", "ac/return", "ac/value")
+    rows = []
+    while trainer.counters.updates < TRAIN_UPDATES:
+        trainer.collect()
+        trainer.update_credit += env.num_envs / trainer.train_every
+        while trainer.update_credit >= 1.0:
+            metrics = trainer.update()
+            rows.append([metrics[k] for k in keys])
+            trainer.update_credit -= 1.0
+    return {
+        "train/losses": torch.tensor(rows[:TRAIN_UPDATES], dtype=torch.float64),
+        "train/actions": agent.act(trainer.obs, explore=False).clone(),
+    }
+
+
+def compute() -> dict[str, torch.Tensor]:
+    import aerialpush as ap
+
+    torch.set_num_threads(1)
+    ap.Simulator(1, ap.SimConfig(cpu_threads=1))  # one Taichi thread for the whole process
+    return {**env_goldens(), **train_goldens()}
+
+
+def main(argv: list[str]) -> None:
+    if argv == ["--write"]:
+        target = GOLDEN
+        target.parent.mkdir(exist_ok=True)
+    elif len(argv) == 1:
+        target = Path(argv[0])
+    else:
+        raise SystemExit("usage: python tests/golden.py OUT.pt | --write")
+    torch.save(compute(), target)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
