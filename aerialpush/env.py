@@ -26,7 +26,8 @@ class PushEnv:
     Observation dict (all batch first): `state` [N, 16] float32 (SPEC 5), `depth` [N, 1, H, W]
     float32 in [0, 1] when enabled, `reward` [N] float32, `is_first`, `is_last`, `is_terminal` [N]
     bool, and `log/...` [N] float32 entries: `log/goals_completed` (this episode so far), one
-    `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`.
+    `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`, and `log/end_cause`:
+    on the step that ends an episode the index of its cause in `task.END_CAUSES` (0 otherwise).
     """
 
     action_dim = 4
@@ -92,7 +93,7 @@ class PushEnv:
         zeros = torch.zeros(self.num_envs, device=self.device)
         terms = {name: zeros for name in task.REWARD_TERMS}
         flags = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        return self._observe(self._kinematics(), zeros, terms, mask, flags, flags)
+        return self._observe(self._kinematics(), zeros, terms, mask, flags, flags, zeros)
 
     def step(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
         """Advance 0.1 s with action [N, 4] in [-1, 1] (clipped); see the class docstring."""
@@ -122,11 +123,14 @@ class PushEnv:
             self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
 
         self.episode_step += live.long()
-        terminal = live & self._terminated(kin, touch)
+        cause = self._termination_cause(kin, touch)
+        cause = torch.where(live, cause, 0)
         time_up = live & (self.episode_step >= self.config.episode_steps)
+        terminal = cause > 0
+        cause = torch.where(time_up & ~terminal, task.END_CAUSES.index("time_limit"), cause)
         last = terminal | time_up
         self._needs_reset = last
-        obs = self._observe(kin, reward, terms, resetting, last, terminal)
+        obs = self._observe(kin, reward, terms, resetting, last, terminal, cause)
         self.prev_object_xy = obj_xy.clone()
         return obs
 
@@ -149,24 +153,31 @@ class PushEnv:
         ):
             counter[mask] = 0
 
-    def _terminated(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
+    def _termination_cause(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
+        """[N] int64: the index in task.END_CAUSES of the termination that holds, 0 if none
+        (updates the contact and off-table counters)."""
         cfg = self.config
-        other = touch[:, kworld.TOUCH_VEHICLE_ROOM].bool()
-        if not cfg.eval_mode:
-            other |= touch[:, kworld.TOUCH_VEHICLE_TABLE].bool()
-        self.contact_steps = torch.where(other, self.contact_steps + 1, 0)
+        room = touch[:, kworld.TOUCH_VEHICLE_ROOM].bool()
+        table = touch[:, kworld.TOUCH_VEHICLE_TABLE].bool() & (not cfg.eval_mode)
+        self.contact_steps = torch.where(room | table, self.contact_steps + 1, 0)
         on_table = touch[:, kworld.TOUCH_OBJECT_TABLE].bool()
         self.off_table_steps = torch.where(on_table, 0, self.off_table_steps + 1)
         far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
         broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
-        return (
-            (self.contact_steps >= self._contact_limit)
-            | (self.off_table_steps >= self._off_table_limit)
-            | far
-            | broken
+        contact_up = self.contact_steps >= self._contact_limit
+        causes = (  # in the order of task.END_CAUSES: the first that holds is reported
+            ("non_finite", broken),
+            ("too_far", far),
+            ("object_off_table", self.off_table_steps >= self._off_table_limit),
+            ("vehicle_table_contact", contact_up & table),
+            ("vehicle_room_contact", contact_up & ~table),
         )
+        cause = torch.zeros(self.num_envs, dtype=torch.int64, device=self.device)
+        for name, holds in reversed(causes):
+            cause = torch.where(holds, task.END_CAUSES.index(name), cause)
+        return cause
 
-    def _observe(self, kin, reward, terms, first, last, terminal) -> dict[str, torch.Tensor]:
+    def _observe(self, kin, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
         obj_xy = kin.p_o[:, :2].float()
         d_og = task.goal_distance(obj_xy, self.goal_xy)
         delta = torch.where(
@@ -183,6 +194,7 @@ class PushEnv:
             "log/goals_completed": self.goals_completed.float(),
             "log/friction": self.sim.friction.float(),
             "log/episode_step": self.episode_step.float(),
+            "log/end_cause": cause.float(),
         }
         for name, value in terms.items():
             obs[f"log/reward_{name}"] = value.float()

@@ -14,6 +14,19 @@ from aerialpush.config import EnvConfig, RewardConfig
 
 STATE_DIM = 16
 REWARD_TERMS = ("approach_xy", "approach_z", "progress", "completion")
+# How an episode ended, logged as `log/end_cause` (the index; 0 while it runs). When several hold
+# at the same step, the first in this order (after "running") is logged: a non-finite state, the
+# vehicle too far, the cube off the table, vehicle contact with the table, with the room, and
+# the time limit last (a termination on the final step counts as the termination).
+END_CAUSES = (
+    "running",
+    "non_finite",
+    "too_far",
+    "object_off_table",
+    "vehicle_table_contact",
+    "vehicle_room_contact",
+    "time_limit",
+)
 
 
 def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:

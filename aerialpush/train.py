@@ -28,6 +28,7 @@ from aerialpush.env import PushEnv
 from aerialpush.evaluate import EvalConfig, evaluate_task
 from aerialpush.policies import AgentPolicy, ScriptedPolicy
 from aerialpush.run_log import RunLog
+from aerialpush.task import END_CAUSES
 from aerialpush.train_config import TrainConfig
 from aerialpush.trainer import Counters, Trainer
 
@@ -285,4 +286,11 @@ def _episode_metrics(episodes: list[dict[str, float]], prefix: str) -> dict[str,
     if goals:
         out[f"{prefix}/goals"] = sum(goals) / len(goals)
     out[f"{prefix}/episodes"] = len(episodes)
+    lengths = sorted(e["length"] for e in episodes)
+    out[f"{prefix}/length"] = sum(lengths) / len(lengths)
+    out[f"{prefix}/length_median"] = float(lengths[len(lengths) // 2])
+    causes = [e["end_cause"] for e in episodes if "end_cause" in e]
+    for index, name in enumerate(END_CAUSES[1:], start=1):  # fraction of episodes per ending
+        if causes:
+            out[f"{prefix}/end/{name}"] = sum(c == index for c in causes) / len(causes)
     return out

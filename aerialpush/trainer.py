@@ -33,22 +33,32 @@ class Counters:
 
 @dataclass
 class EpisodeStats:
-    """Per-env running sums; a finished episode's return and goal count go to `finished`."""
+    """Per-env running sums; a finished episode's return, length, goal count and ending (the
+    env's `log/end_cause` index, where it reports one) go to `finished`."""
 
     num_envs: int
     returns: torch.Tensor = field(init=False)
+    lengths: torch.Tensor = field(init=False)
     finished: list[dict[str, float]] = field(default_factory=list)
 
     def __post_init__(self):
         self.returns = torch.zeros(self.num_envs)
+        self.lengths = torch.zeros(self.num_envs, dtype=torch.int64)
+
+    def reset(self) -> None:
+        self.returns.zero_()
+        self.lengths.zero_()
 
     def record(self, obs: dict[str, torch.Tensor]) -> None:
         first = obs["is_first"].bool()
         self.returns = torch.where(first, 0.0, self.returns + obs["reward"].float())
+        self.lengths = torch.where(first, 0, self.lengths + 1)
         for i in torch.nonzero(obs["is_last"].bool()).flatten().tolist():
-            episode = {"return": float(self.returns[i])}
+            episode = {"return": float(self.returns[i]), "length": int(self.lengths[i])}
             if "log/goals_completed" in obs:
                 episode["goals"] = float(obs["log/goals_completed"][i])
+            if "log/end_cause" in obs:
+                episode["end_cause"] = int(obs["log/end_cause"][i])
             self.finished.append(episode)
 
     def pop(self) -> list[dict[str, float]]:
@@ -111,7 +121,7 @@ class Trainer:
             self.collect(source)
         self.obs = _to_cpu(self.env.reset())
         self.prev_action.zero_()
-        self.stats.returns.zero_()
+        self.stats.reset()
 
     def update(self) -> dict[str, float]:
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)

@@ -7,6 +7,7 @@ import torch
 
 import aerialpush as ap
 from aerialpush.config import training_friction
+from aerialpush.task import END_CAUSES
 
 N = 4
 HOVER = torch.tensor([-1.0, 0.0, 0.0, 0.0])  # zero planar speed, no climb, no yaw
@@ -78,6 +79,7 @@ def test_time_limit_flags_and_next_step_reset(fresh):
         assert not obs["is_first"].any()
         assert obs["is_last"].all() == (t == steps), t
     assert not obs["is_terminal"].any()  # a time limit is not a termination
+    assert (obs["log/end_cause"] == END_CAUSES.index("time_limit")).all()
     assert (obs["log/episode_step"] == steps).all()
     after = fresh.step(torch.full((N, 4), 0.9))  # action ignored on the reset step
     assert after["is_first"].all() and not after["is_last"].any()
@@ -102,6 +104,7 @@ def test_object_off_table_terminates_after_two_seconds(fresh):
     assert t == 20
     assert obs["is_terminal"].tolist() == [True, False, False, False]
     assert obs["is_last"].tolist() == [True, False, False, False]
+    assert obs["log/end_cause"].tolist() == [END_CAUSES.index("object_off_table"), 0, 0, 0]
 
 
 def test_vehicle_contact_with_floor_terminates_after_two_seconds(fresh):
@@ -114,12 +117,14 @@ def test_vehicle_contact_with_floor_terminates_after_two_seconds(fresh):
     t, obs = _run_until_last(fresh, down)
     assert t == 20
     assert obs["is_terminal"].tolist() == [False, True, False, False]
+    assert obs["log/end_cause"].tolist() == [0, END_CAUSES.index("vehicle_room_contact"), 0, 0]
 
 
 def test_vehicle_far_from_table_terminates(fresh):
     fresh.sim.set_state(vehicle_pos=torch.tensor([6.0, 0.0, 1.0]), mask=torch.tensor([0, 0, 1, 0]))
     obs = fresh.step(hover())
     assert obs["is_terminal"].tolist() == [False, False, True, False]
+    assert obs["log/end_cause"].tolist() == [0, 0, END_CAUSES.index("too_far"), 0]
 
 
 def test_table_contact_ends_training_but_not_evaluation_episodes():
@@ -134,6 +139,8 @@ def test_table_contact_ends_training_but_not_evaluation_episodes():
         t, obs = _run_until_last(env, down, max_steps=30)
         results[eval_mode] = t
         assert env.sim.state().touch[:, 1].all()  # on the table
+        if not eval_mode:
+            assert (obs["log/end_cause"] == END_CAUSES.index("vehicle_table_contact")).all()
     assert results[False] == 20
     assert results[True] is None
 
