@@ -112,6 +112,10 @@ def train(
 
 
 CHECKPOINT_HELP = "a trained agent: checkpoint file or run directory (from `aerialpush train`)"
+SELECT_HELP = (
+    "which checkpoint of a run directory: latest, or first-goal (the paper's selection: the "
+    "earliest snapshot completing a goal on a screen of 10 envs per mu, seed 2027)"
+)
 
 
 @app.command("eval")
@@ -124,15 +128,21 @@ def eval_command(
     seconds: float = typer.Option(100.0, help="episode length (s)"),
     seed: int = typer.Option(12345, help="evaluation seed (distinct from training seeds)"),
     out: Path = typer.Option(None, help="write the results as JSON to this file"),
+    select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:
-    """Goals completed per episode, per task and friction (SPEC 9); prints a table, writes JSON."""
+    """Goals completed per episode, per task and friction (docs/spec.md 9); prints a table, writes JSON."""
     from rich.console import Console
     from rich.table import Table
 
     from aerialpush.atomic_io import check_writable
     from aerialpush.evaluate import EvalConfig, evaluate, parse_frictions, results_table_rows
+    from aerialpush.snapshot_selection import resolve_checkpoint
 
     try:
+        if checkpoint is not None:
+            checkpoint = resolve_checkpoint(checkpoint, select, typer.echo)
+        elif select != "latest":
+            raise ValueError("--select needs --checkpoint")
         source = _policy_source(policy, checkpoint, seed)
         config = EvalConfig(
             policy=source.label,
@@ -172,14 +182,17 @@ def sweep(
     seconds: float = typer.Option(100.0, help="episode length (s)"),
     seed: int = typer.Option(12345, help="evaluation seed"),
     out: Path = typer.Option(Path("sweep"), help="output directory (created if missing)"),
+    select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
     from aerialpush.evaluate import EvalConfig, evaluate
     from aerialpush.policies import policy_source
+    from aerialpush.snapshot_selection import resolve_checkpoint
     from aerialpush.sweep import parse_friction_spec, write_sweep
 
     try:
-        sources = [policy_source(None, path) for path in checkpoint or []]
+        chosen = [resolve_checkpoint(path, select, typer.echo) for path in checkpoint or []]
+        sources = [policy_source(None, path) for path in chosen]
         names = list(policy) if policy else ([] if sources else ["scripted"])
         sources += [policy_source(name, None, seed) for name in names]
         frictions = parse_friction_spec(friction)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import tomllib
 import trimesh
 
 from aerialpush.config import SimConfig

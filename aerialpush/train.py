@@ -28,12 +28,12 @@ from aerialpush.env import PushEnv
 from aerialpush.evaluate import EvalConfig, evaluate_task
 from aerialpush.policies import AgentPolicy, ScriptedPolicy
 from aerialpush.run_log import RunLog
+from aerialpush.snapshot_selection import SNAPSHOTS
 from aerialpush.task import END_CAUSES
 from aerialpush.train_config import TrainConfig
 from aerialpush.trainer import Counters, Trainer
 
 REPLAY = "replay.pt"
-SNAPSHOTS = "snapshots"
 
 
 def replay_spec(obs_space: dict) -> dict:

@@ -152,3 +152,37 @@ def test_train_with_depth_images(tmp_path):
     payload = load_checkpoint(logdir)
     assert payload["obs_space"]["depth"] == [[1, 16, 16], "float32"]
     assert payload["counters"]["updates"] > 0
+
+
+def test_first_goal_selection_screens_snapshots_in_order(run_dir, tmp_path, monkeypatch):
+    """The paper's selection: the earliest snapshot that completes a goal on the screen."""
+    import aerialpush.snapshot_selection as selection
+
+    folder = tmp_path / "run" / "snapshots"
+    folder.mkdir(parents=True)
+    source = run_dir / "snapshots" / "step_000000200.pt"
+    for steps in (300, 100, 200):  # listed out of order on purpose
+        shutil.copy(source, folder / f"step_{steps:09d}.pt")
+    goals_by_call = iter([0, 3, 5])
+
+    def fake_evaluate(config, make_policy, show_progress):
+        return {"results": [{"completions": [next(goals_by_call), 0]}]}
+
+    monkeypatch.setattr(selection, "evaluate", fake_evaluate)
+    chosen, screened = selection.first_goal_snapshot(tmp_path / "run")
+    assert chosen == folder / "step_000000200.pt"
+    assert [(s.env_steps, s.goals) for s in screened] == [(100, 0), (200, 3)]
+
+
+def test_eval_select_first_goal_from_the_cli(run_dir, tmp_path, monkeypatch):
+    import aerialpush.snapshot_selection as selection
+
+    tiny = selection.SCREEN.__class__(policy="screen", frictions=(0.4,), envs=1, seconds=1.0)
+    monkeypatch.setattr(selection, "SCREEN", tiny)
+    args = ["eval", "--checkpoint", str(run_dir), "--select", "first-goal", "--envs", "1"]
+    result = runner.invoke(app, [*args, "--seconds", "1"])
+    assert result.exit_code == 2  # the debug agent completes nothing in 1 s
+    assert "no snapshot" in result.output and "completes a goal" in result.output
+    snapshot = run_dir / "snapshots" / "step_000000200.pt"
+    result = runner.invoke(app, ["eval", "--checkpoint", str(snapshot), "--select", "first-goal"])
+    assert result.exit_code == 2 and "needs a run directory" in result.output
