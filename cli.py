@@ -238,6 +238,9 @@ def render(
     out: Path = typer.Option(Path("episode.mp4"), help="output MP4 file"),
     width: int = typer.Option(640, help="frame width (px), at least 640"),
     height: int = typer.Option(360, help="frame height (px), at least 360"),
+    camera: str = typer.Option(
+        "fixed", help="fixed | follow (keeps the vehicle and the cube in view)"
+    ),
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
     from aerialpush.atomic_io import check_writable
@@ -260,7 +263,10 @@ def render(
         _fail(str(e))
     from aerialpush.video import ViewConfig, render_episode
 
-    view = ViewConfig(width=width, height=height)
+    try:
+        view = ViewConfig(width=width, height=height, camera=camera)
+    except ValueError as e:
+        _fail(str(e))
     info = render_episode(
         out,
         source.make,

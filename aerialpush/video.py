@@ -39,6 +39,44 @@ class ViewConfig:
     look_at: tuple[float, float, float] = (-0.15, 0.0, 0.78)  # m, W
     hfov_deg: float = 70.0
     inset_scale: int = 2  # depth inset = depth_size * scale px
+    # "fixed": the camera above stays put; "follow": it looks at the midpoint of vehicle and cube
+    # from the fixed camera's direction, backing off so that both stay in view
+    camera: str = "fixed"
+    follow_smoothing: float = 0.2  # fraction of the way to the new camera pose per frame
+
+    def __post_init__(self):
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+
+
+CAMERAS = ("fixed", "follow")
+
+
+class FollowCamera:
+    """A camera that keeps the vehicle and the cube in view: it looks at their midpoint along the
+    fixed camera's viewing direction, from a distance that fits their separation into the field
+    of view (at least the fixed camera's distance), smoothed over frames."""
+
+    def __init__(self, view: ViewConfig):
+        position, target = np.asarray(view.camera_position), np.asarray(view.look_at)
+        offset = position - target
+        self.min_distance = float(np.linalg.norm(offset))
+        self.direction = offset / self.min_distance
+        self.tan_half = math.tan(math.radians(view.hfov_deg) / 2) * min(
+            1.0, view.height / view.width
+        )
+        self.smoothing = view.follow_smoothing
+        self.target, self.distance = target, self.min_distance
+
+    def pose(self, vehicle_pos: np.ndarray, object_pos: np.ndarray) -> np.ndarray:
+        """[7] camera pose for this frame."""
+        target = (vehicle_pos + object_pos) / 2
+        half_span = np.linalg.norm(vehicle_pos - object_pos) / 2 + 0.3  # m, plus a margin
+        distance = max(self.min_distance, half_span / self.tan_half)
+        a = self.smoothing
+        self.target = (1 - a) * self.target + a * target
+        self.distance = (1 - a) * self.distance + a * distance
+        return look_at_pose(self.target + self.distance * self.direction, self.target)
 
 
 def look_at_pose(position, target) -> np.ndarray:
@@ -106,6 +144,7 @@ def render_episode(
     )
     agent = make_policy(env)
     pose = look_at_pose(view.camera_position, view.look_at)
+    follow = FollowCamera(view) if view.camera == "follow" else None
     project = Projector(pose, view.width, view.height, view.hfov_deg)
     poses = torch.tensor(pose, dtype=env.sim.dtype).expand(1, 7).contiguous()
     rgb = torch.zeros(view.height, view.width, 3, dtype=env.sim.dtype)
@@ -133,6 +172,10 @@ def render_episode(
                 raw = env.sim.raw_state()[0].double().numpy()
                 obj_trail.append(raw[1, 0:3])
                 veh_trail.append(raw[0, 0:3])
+                if follow is not None:
+                    pose = follow.pose(raw[0, 0:3], raw[1, 0:3])
+                    project = Projector(pose, view.width, view.height, view.hfov_deg)
+                    poses = torch.tensor(pose, dtype=env.sim.dtype).expand(1, 7).contiguous()
                 render_shaded(env.sim.world, rgb, poses, 0, tan_x)
                 frame = np.ascontiguousarray((rgb.numpy()[..., ::-1] * 255).astype(np.uint8))
                 _draw_goal(frame, project, env, obj_z=float(raw[1, 2]))

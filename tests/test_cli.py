@@ -147,7 +147,33 @@ def test_render_writes_a_video_that_reads_back(tmp_path):
         (["--width", "320"], "at least 640x360"),
         (["--out", "/nonexistent-dir/e.mp4"], "does not exist"),
         (["--out", "episode.avi"], "must be an .mp4"),
+        (["--camera", "orbit"], "camera must be one of fixed, follow"),
     ],
 )
 def test_render_rejects_bad_input(args, message):
     _assert_usage_error(runner.invoke(app, ["render", *args]), message)
+
+
+def test_follow_camera_keeps_vehicle_and_cube_in_view():
+    import numpy as np
+
+    from aerialpush.video import FollowCamera, Projector, ViewConfig, look_at_pose
+
+    view = ViewConfig(camera="follow", follow_smoothing=1.0)
+    camera = FollowCamera(view)
+    cube = np.array([-0.25, 0.0, 0.8])
+    for vehicle in ([3.0, 2.5, 2.8], [-4.0, 0.5, 1.0], [0.0, -3.0, 0.2]):
+        vehicle = np.array(vehicle)
+        project = Projector(camera.pose(vehicle, cube), view.width, view.height, view.hfov_deg)
+        pixels = project(np.stack([vehicle, cube]))
+        assert len(pixels) == 2  # both in front of the camera
+        assert ((pixels >= 0) & (pixels < [view.width, view.height])).all(), pixels
+    fixed = ViewConfig()
+    project = Projector(
+        look_at_pose(fixed.camera_position, fixed.look_at),
+        fixed.width,
+        fixed.height,
+        fixed.hfov_deg,
+    )
+    far = project(np.array([[3.0, 2.5, 2.8]]))  # the fixed camera loses a vehicle flown off
+    assert len(far) == 0 or not ((far >= 0) & (far < [fixed.width, fixed.height])).all()
