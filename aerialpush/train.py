@@ -230,7 +230,7 @@ def train(
             progress.update(bar, completed=t.counters.env_steps)
             if now - clock["log"] >= config.log_every:
                 rate = (t.counters.updates - clock["updates"]) / (now - clock["log"])
-                metrics = {**t.last_metrics, **_episode_metrics(episodes, "train")}
+                metrics = {**t.pop_metrics(), **_episode_metrics(episodes, "train")}
                 metrics.update(
                     {
                         "updates": t.counters.updates,

@@ -97,6 +97,7 @@ class Trainer:
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
         self.last_metrics: dict[str, float] = {}
+        self._metric_sums: dict[str, tuple[float, int]] = {}  # since the last pop_metrics
 
     def collect(self, source: ActionSource | None = None) -> None:
         """Store the current observation, act (with the agent unless `source` is given), step."""
@@ -126,8 +127,19 @@ class Trainer:
     def update(self) -> dict[str, float]:
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)
         self.last_metrics = self.agent.train_step(batch)
+        for key, value in self.last_metrics.items():
+            if math.isfinite(value):
+                total, count = self._metric_sums.get(key, (0.0, 0))
+                self._metric_sums[key] = (total + value, count + 1)
         self.counters.updates += 1
         return self.last_metrics
+
+    def pop_metrics(self) -> dict[str, float]:
+        """Each update metric averaged over the updates since the last call (a metric that only
+        some batches report, such as the reward head at completion steps, over those)."""
+        means = {key: total / count for key, (total, count) in self._metric_sums.items()}
+        self._metric_sums = {}
+        return means
 
     def run(
         self,

@@ -7,7 +7,12 @@ Two actor gradients (`actor_grad`): "reinforce" (the 2025 reference: score-funct
 the normalised advantage) and "dynamics" (the 2023 reference's choice for continuous actions:
 backpropagate the normalised lambda-return through the frozen world model's imagined rollout).
 "reinforce" is the default. "dynamics" learned the point-mass test env in fewer updates, but on
-the push task it exploited the world model's errors (imagined rewards far above the real ones)."""
+the push task it exploited the world model's errors (imagined rewards far above the real ones).
+
+Replay value loss (`replay_value_scale`, the reference's `repval`, off by default): the critic is
+also regressed on lambda-returns of the real replayed rewards, bootstrapped by the imagination
+returns, so it sees real returns and not only imagined ones. With replayed sequences given,
+`loss` also reports the critic's calibration against the real rewards (`diag/*`)."""
 
 from __future__ import annotations
 
@@ -17,9 +22,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from aerialpush.agent.distributions import BoundedNormal, TwoHot
+from aerialpush.agent.distributions import TWO_HOT_SPACES, BoundedNormal, make_two_hot
 from aerialpush.agent.networks import mlp
-from aerialpush.agent.returns import ReturnNormalizer, lambda_returns
+from aerialpush.agent.returns import ReturnNormalizer, lambda_returns, replay_lambda_returns
 
 
 @dataclass(frozen=True)
@@ -35,12 +40,26 @@ class BehaviorConfig:
     bins: int = 255
     imagine_starts: int = 0  # 0: imagine from every replayed state; K > 0: the last K per sequence
     actor_grad: str = "reinforce"  # "reinforce" | "dynamics"
+    # critic's two-hot: "symlog" (2023 reference, decodes symexp(E[symlog v]): biased towards
+    # the median for uncertain returns) | "raw" (2024+ reference's symexp_twohot, decodes E[v])
+    two_hot_space: str = "symlog"
+    # weight of the replay value loss (reference: 0.3); 0: off. The critic is then also trained
+    # on lambda-returns of the real rewards of the replayed imagination starts (the last
+    # imagine_starts states of each sequence, or all), bootstrapped by their imagination returns
+    replay_value_scale: float = 0.0
 
     def __post_init__(self):
         if self.actor_grad not in ("dynamics", "reinforce"):
             raise ValueError(
                 f"actor_grad must be 'dynamics' or 'reinforce', got {self.actor_grad!r}"
             )
+        if self.two_hot_space not in TWO_HOT_SPACES:
+            raise ValueError(
+                f"two_hot_space must be one of {', '.join(TWO_HOT_SPACES)}, "
+                f"got {self.two_hot_space!r}"
+            )
+        if self.replay_value_scale < 0:
+            raise ValueError(f"replay_value_scale must be >= 0, got {self.replay_value_scale}")
 
 
 class Behavior(nn.Module):
@@ -52,7 +71,7 @@ class Behavior(nn.Module):
         nn.init.zeros_(self.critic[-1].weight)
         nn.init.zeros_(self.critic[-1].bias)
         self.slow_critic = copy.deepcopy(self.critic).requires_grad_(False)
-        self.two_hot = TwoHot(c.bins)
+        self.two_hot = make_two_hot(c.two_hot_space, c.bins)
         self.normalizer = ReturnNormalizer()
 
     def policy(self, feat: torch.Tensor) -> BoundedNormal:
@@ -80,12 +99,26 @@ class Behavior(nn.Module):
             continues = torch.sigmoid(world_model.cont_head(feat[1:])[..., 0])
         return feat, torch.stack(actions), rewards, continues
 
-    def loss(self, world_model, posts: dict[str, torch.Tensor]):
-        """posts: posterior states [T, B, ...] from the world model (detached here)."""
+    def loss(
+        self,
+        world_model,
+        posts: dict[str, torch.Tensor],
+        replay: dict[str, torch.Tensor] | None = None,
+    ):
+        """posts: posterior states [T, B, ...] from the world model (detached here). replay:
+        optional {reward, is_terminal, is_first, is_last} [T, B] of the same steps, the reward
+        in the reward head's units (reward_offset included); needed by the replay value loss,
+        and used for the calibration metrics. Returns (actor loss, critic loss, metrics)."""
         c = self.config
         self.two_hot.to(posts["deter"].device)
+        metrics = {}
+        if replay is not None:
+            metrics.update(self.calibration(world_model, posts, replay))
+        batch = posts["deter"].shape[1]
         if c.imagine_starts > 0:
             posts = {k: v[-c.imagine_starts :] for k, v in posts.items()}
+            if replay is not None:
+                replay = {k: v[-c.imagine_starts :] for k, v in replay.items()}
         start = {k: v.detach().reshape(-1, *v.shape[2:]) for k, v in posts.items()}
         dynamics = c.actor_grad == "dynamics"
         feat, actions, rewards, continues = self.imagine(world_model, start, grad=dynamics)
@@ -114,14 +147,89 @@ class Behavior(nn.Module):
             self.two_hot.loss(logits, returns)
             + c.slow_critic_reg * self.two_hot.loss(logits, slow_target)
         )
-        metrics = {
-            "ac/return": returns.mean().item(),
-            "ac/value": values.mean().item(),
-            "ac/return_scale": float(scale),
-            "ac/entropy": dist.entropy().mean().item(),
-            "ac/imagined_reward": rewards.mean().item(),
+        critic_loss = critic_loss.mean()
+        if c.replay_value_scale > 0:
+            if replay is None:
+                raise ValueError("replay_value_scale > 0 needs the replayed sequences")
+            # the imagination return from each start, [K, B] as the starts were [K * B]
+            bootstrap = returns[0].view(-1, batch)
+            replay_loss, replay_return = self.replay_value_loss(
+                world_model.rssm.feat(posts).detach(), replay, bootstrap
+            )
+            critic_loss = critic_loss + c.replay_value_scale * replay_loss
+            metrics["ac/replay_value_loss"] = replay_loss.item()
+            metrics["ac/replay_return"] = replay_return
+        metrics.update(
+            {
+                "ac/return": returns.mean().item(),
+                "ac/value": values.mean().item(),
+                "ac/return_scale": float(scale),
+                "ac/entropy": dist.entropy().mean().item(),
+                "ac/imagined_reward": rewards.mean().item(),
+            }
+        )
+        std = dist.std.detach().reshape(-1, dist.std.shape[-1]).mean(0)
+        metrics.update({f"ac/std/{i}": v for i, v in enumerate(std.tolist())})
+        return actor_loss, critic_loss, metrics
+
+    def replay_value_loss(
+        self, feat: torch.Tensor, replay: dict[str, torch.Tensor], bootstrap: torch.Tensor
+    ) -> tuple[torch.Tensor, float]:
+        """The reference's replay value loss on replayed states feat [K, B, F] (detached) with
+        their replay entries [K, B] and bootstrap values [K, B] (the imagination return from
+        each state): mean over the K - 1 states with a target of
+        (1 - boundary) [CE(v, R) + slow_critic_reg CE(v, slow critic's value)], R the
+        lambda-return of the real rewards (see `replay_lambda_returns`, which also defines the
+        boundary mask). Returns (loss, mean R)."""
+        c = self.config
+        with torch.no_grad():
+            target, weight = replay_lambda_returns(
+                replay["reward"].float(),
+                replay["is_terminal"],
+                replay["is_first"],
+                replay["is_last"],
+                bootstrap.detach().float(),
+                c.lam,
+                c.gamma,
+            )
+            slow_target = self.value(feat[:-1], slow=True)
+        logits = self.critic(feat[:-1])
+        loss = weight * (
+            self.two_hot.loss(logits, target)
+            + c.slow_critic_reg * self.two_hot.loss(logits, slow_target)
+        )
+        return loss.mean(), (target * weight).sum().item() / max(weight.sum().item(), 1.0)
+
+    @torch.no_grad()
+    def calibration(
+        self, world_model, posts: dict[str, torch.Tensor], replay: dict[str, torch.Tensor]
+    ) -> dict[str, float]:
+        """The critic against real rewards on every replayed posterior state [T, B]:
+        G_t = the discounted sum of the real rewards (reward head's units) from t to the end of
+        the window or the episode, plus gamma^n times the critic's value where it is cut (0 after
+        a termination): `replay_lambda_returns` with lam = 1 and the critic as bootstrap.
+        diag/critic_bias = mean of V(s_t) - G_t over the states t < T - 1 whose next step is in
+        the same episode. A critic off by a constant e shows as e (1 - gamma^n), n <= T - 1 real
+        steps (at most 17 % of e for T = 64, gamma 0.997); an error that depends on the state
+        (under-valued completions) shows in full."""
+        values = self.value(world_model.rssm.feat(posts))
+        mc_return, weight = replay_lambda_returns(
+            replay["reward"].float(),
+            replay["is_terminal"],
+            replay["is_first"],
+            replay["is_last"],
+            values.float(),
+            1.0,
+            self.config.gamma,
+        )
+        count = max(weight.sum().item(), 1.0)
+        value = (values[:-1] * weight).sum().item() / count
+        target = (mc_return * weight).sum().item() / count
+        return {
+            "diag/critic_value": value,
+            "diag/real_return": target,
+            "diag/critic_bias": value - target,
         }
-        return actor_loss, critic_loss.mean(), metrics
 
     @torch.no_grad()
     def update_slow_critic(self) -> None:

@@ -1,6 +1,7 @@
-"""The distributions and transforms of DreamerV3: symlog/symexp, two-hot over symexp-spaced bins,
-categorical latents with a uniform mix and straight-through samples, and the bounded normal
-action distribution."""
+"""The distributions and transforms of DreamerV3: symlog/symexp, two-hot regression (bins evenly
+spaced in symlog space as the 2023 reference, or symexp-spaced bins in raw space as the 2024+
+reference's `symexp_twohot`), categorical latents with a uniform mix and straight-through
+samples, and the bounded normal action distribution."""
 
 from __future__ import annotations
 
@@ -18,11 +19,18 @@ def symexp(x: torch.Tensor) -> torch.Tensor:
     return torch.sign(x) * torch.expm1(x.abs())
 
 
+TWO_HOT_SPACES = ("symlog", "raw")
+
+
 class TwoHot:
-    """Two-hot encoding over `bins` values evenly spaced in symlog space on [low, high].
+    """Two-hot encoding over `bins` values evenly spaced in symlog space on [low, high] (the 2023
+    reference and NM512's dreamerv3-torch).
 
     A scalar y is split between its two neighbouring bins so that their weighted mean is y (in
-    symlog space); the prediction is the symexp of the softmax-weighted mean of the bins.
+    symlog space); the prediction is the symexp of the softmax-weighted mean of the bins. For a
+    stochastic target the CE-optimal softmax is the mixture of the targets' encodings, so the
+    prediction is symexp(E[symlog y]), not E[y]: biased towards the symlog-space median (a 2 %
+    chance of +1500 on top of -5 decodes to about -4, not 25). `SymexpTwoHot` has no such bias.
     """
 
     def __init__(self, bins: int = 255, low: float = -20.0, high: float = 20.0, device=None):
@@ -34,7 +42,7 @@ class TwoHot:
 
     def encode(self, y: torch.Tensor) -> torch.Tensor:
         """[...] real values -> [..., bins] two-hot targets."""
-        x = symlog(y).clamp(self.bins[0], self.bins[-1])
+        x = self.squash(y).clamp(self.bins[0], self.bins[-1])
         above = torch.searchsorted(self.bins, x.contiguous(), right=False).clamp(
             1, len(self.bins) - 1
         )
@@ -53,6 +61,53 @@ class TwoHot:
     def loss(self, logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """Cross-entropy against the two-hot encoding of y, [...]."""
         return -(self.encode(y) * logits.float().log_softmax(-1)).sum(-1)
+
+    def squash(self, y: torch.Tensor) -> torch.Tensor:
+        """Real values -> the space the bins live in."""
+        return symlog(y)
+
+
+class SymexpTwoHot(TwoHot):
+    """Two-hot encoding over bins in raw space (the 2024+ reference's `symexp_twohot`): `bins`
+    (odd) values at symexp(linspace(-20, 0, (bins + 1) / 2)) mirrored about exactly 0, i.e. from
+    -4.85e8 to 4.85e8, dense near 0 (the first bins beyond 0 are at +-0.171) and about 17 % apart
+    in magnitude far from it.
+
+    y is split between its neighbouring bins so that their weighted mean is y in raw space, and
+    the prediction is the softmax-weighted mean of the bins in raw space: the CE-optimal decode of
+    a stochastic target is its mean. The sum is taken symmetrically (centre bin, then each lower
+    bin paired with its mirror image): with bins up to 4.85e8, a left-to-right float32 sum of
+    equal probabilities would leave a rounding residue, the pairs cancel exactly, so uniform
+    logits (a zero-initialised head) decode to exactly 0.
+    """
+
+    def __init__(self, bins: int = 255, device=None):
+        if bins < 3 or bins % 2 == 0:
+            raise ValueError(f"raw-space two-hot needs an odd number of bins >= 3, got {bins}")
+        half = symexp(torch.linspace(-20.0, 0.0, (bins + 1) // 2, device=device))  # ends at 0
+        self.bins = torch.cat([half, -half[:-1].flip(0)])
+
+    def squash(self, y: torch.Tensor) -> torch.Tensor:
+        return y.float()
+
+    def mean(self, logits: torch.Tensor) -> torch.Tensor:
+        """[..., bins] logits -> [...] predicted values (the raw-space mean, summed
+        symmetrically)."""
+        probs = logits.float().softmax(-1)
+        mid = (len(self.bins) - 1) // 2
+        weighted = probs * self.bins
+        centre = weighted[..., mid]  # the bin at exactly 0
+        lower, upper = weighted[..., :mid].flip(-1), weighted[..., mid + 1 :]
+        return centre + (lower + upper).sum(-1)
+
+
+def make_two_hot(space: str, bins: int) -> TwoHot:
+    """The two-hot of `space`: "symlog" (TwoHot on [-20, 20]) or "raw" (SymexpTwoHot)."""
+    if space == "symlog":
+        return TwoHot(bins)
+    if space == "raw":
+        return SymexpTwoHot(bins)
+    raise ValueError(f"two-hot space must be one of {', '.join(TWO_HOT_SPACES)}, got {space!r}")
 
 
 def unimix_probs(logits: torch.Tensor, unimix: float = 0.01) -> torch.Tensor:

@@ -106,7 +106,18 @@ class Dreamer:
         """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
         batch = {k: v.to(self.device) for k, v in batch.items()}
         posts, metrics = self.update_world_model(batch)
-        metrics.update(self.update_behavior(posts))
+        # what the critic learns from the real replay: rewards in the reward head's units
+        # (reward_offset included, as in the imagined rewards) and the episode flags
+        replay = {
+            "reward": self.world_model.reward_target(batch),
+            **{k: batch[k] for k in ("is_terminal", "is_first", "is_last")},
+        }
+        # the cold-started first burn_in steps are not imagination starts either
+        burn_in = self.config.world_model.burn_in
+        if burn_in:
+            posts = {k: v[burn_in:] for k, v in posts.items()}
+            replay = {k: v[burn_in:] for k, v in replay.items()}
+        metrics.update(self.update_behavior(posts, replay))
         return metrics
 
     def update_world_model(self, batch: dict[str, torch.Tensor]) -> tuple[dict, dict[str, float]]:
@@ -121,10 +132,14 @@ class Dreamer:
         metrics["wm/loss"] = model_loss.item()
         return posts, metrics
 
-    def update_behavior(self, posts: dict[str, torch.Tensor]) -> dict[str, float]:
-        """One actor and critic step in imagination from posterior states."""
+    def update_behavior(
+        self, posts: dict[str, torch.Tensor], replay: dict[str, torch.Tensor] | None = None
+    ) -> dict[str, float]:
+        """One actor and critic step in imagination from posterior states [T, B, ...]; replay:
+        the same steps' {reward, is_terminal, is_first, is_last} [T, B] (see Behavior.loss),
+        required when behavior.replay_value_scale > 0."""
         with self.autocast():
-            actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts)
+            actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts, replay)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         # each loss reaches only its own network (the actor's may flow through the model)

@@ -1,5 +1,9 @@
 """The DreamerV3 world model: encoders (MLP on symlog vectors, CNN on images), the RSSM, decoders,
-a two-hot reward head and a continue head, and its loss on replayed sequences."""
+a two-hot reward head and a continue head, and its loss on replayed sequences.
+
+Optional deviations from the reference, each off by default (see WorldModelConfig): an alive
+bonus on the reward targets, a running per-dimension scale of the vector inputs, and a burn-in
+that keeps each sequence's cold-started first steps out of the losses."""
 
 from __future__ import annotations
 
@@ -9,8 +13,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from aerialpush.agent.distributions import TwoHot, symlog
+from aerialpush.agent.distributions import TWO_HOT_SPACES, make_two_hot, symlog
 from aerialpush.agent.networks import ConvDecoder, ConvEncoder, mlp
+from aerialpush.agent.obs_scale import RunningScale
 from aerialpush.agent.rssm import RSSM, RSSMConfig, kl_loss
 
 
@@ -29,6 +34,36 @@ class WorldModelConfig:
     # task whose per-step rewards are negative until it pushes, true terminations make "end the
     # episode" the best early policy; see README "The agent".
     learn_terminations: bool = True
+    # reward head's two-hot: "symlog" (bins evenly spaced in symlog space, decoded as
+    # symexp(E[symlog r]): the 2023 reference) | "raw" (symexp-spaced bins in raw space, decoded
+    # as E[r]: the 2024+ reference's symexp_twohot; unbiased for stochastic rewards)
+    two_hot_space: str = "symlog"
+    # reward units, added to every reward target of the reward head (so imagined rewards, and
+    # the values learned from them, include it; logged env returns do not). Deviation from the
+    # reference: an alive bonus. With learn_terminations, a termination then forfeits
+    # reward_offset / (1 - gamma) of future reward, so ending the episode is not the best move
+    # when every navigation reward is negative (set it >= the largest per-step cost).
+    reward_offset: float = 0.0
+    # vector inputs before symlog, in the encoder and the decoder target: "none" (the
+    # reference) | "running" (divided per dim, not centred, by the running std of the training
+    # batches, floored at vector_scale_floor; statistics saved in the state_dict). Deviation.
+    vector_scale: str = "none"
+    vector_scale_floor: float = 1e-2  # observation units, the smallest divisor
+    burn_in: int = 0  # steps at the start of each training sequence kept out of the losses
+    # reward units; diagnostics only: the reward head's prediction is reported at replayed
+    # steps whose real reward exceeds this (the push task's completion reward is 1500)
+    diag_reward_threshold: float = 500.0
+
+    def __post_init__(self):
+        if self.two_hot_space not in TWO_HOT_SPACES:
+            raise ValueError(
+                f"two_hot_space must be one of {', '.join(TWO_HOT_SPACES)}, "
+                f"got {self.two_hot_space!r}"
+            )
+        if self.vector_scale not in ("none", "running"):
+            raise ValueError(f"vector_scale must be 'none' or 'running', got {self.vector_scale!r}")
+        if self.vector_scale_floor <= 0 or self.burn_in < 0:
+            raise ValueError("vector_scale_floor must be > 0 and burn_in >= 0")
 
 
 class WorldModel(nn.Module):
@@ -46,6 +81,12 @@ class WorldModel(nn.Module):
         self.vector_keys = [k for k, (shape, _) in inputs.items() if len(shape) == 1]
         self.image_keys = [k for k, (shape, _) in inputs.items() if len(shape) == 3]
         vec_dim = sum(inputs[k][0][0] for k in self.vector_keys)
+        # registered only when used, so state_dicts without it (older runs) load unchanged
+        self.vec_scale = (
+            RunningScale(vec_dim, c.vector_scale_floor)
+            if c.vector_scale == "running" and self.vector_keys
+            else None
+        )
         embed_dim = 0
         if self.vector_keys:
             self.vec_enc = mlp(vec_dim, c.units, c.layers, c.units)
@@ -69,7 +110,7 @@ class WorldModel(nn.Module):
         self.cont_head = mlp(feat, 1, c.layers, c.units)
         nn.init.zeros_(self.reward_head[-1].weight)  # zero-init the output, as the reference does
         nn.init.zeros_(self.reward_head[-1].bias)
-        self.two_hot = TwoHot(c.bins)
+        self.two_hot = make_two_hot(c.two_hot_space, c.bins)
         self.vec_sizes = [inputs[k][0][0] for k in self.vector_keys]
 
     @property
@@ -77,12 +118,33 @@ class WorldModel(nn.Module):
         """The observation entries the model encodes (vectors, then images)."""
         return self.vector_keys + self.image_keys
 
+    def vectors(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The vector inputs [..., D] as the model sees them (before symlog): concatenated, and
+        divided by the running scale where vector_scale is "running"."""
+        vec = torch.cat([obs[k] for k in self.vector_keys], -1)
+        if self.vec_scale is not None:
+            vec = vec / self.vec_scale.scale()
+        return vec
+
+    def reward_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """[T, B] the reward head's targets: the env reward plus reward_offset."""
+        if self.config.reward_offset:
+            return batch["reward"] + self.config.reward_offset
+        return batch["reward"]
+
+    def continue_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """[T, B] the continue head's targets: 0 at terminations where learn_terminations, else
+        1 everywhere."""
+        if self.config.learn_terminations:
+            return (~batch["is_terminal"].bool()).float()
+        return torch.ones_like(batch["reward"])
+
     def encode(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """Observation tensors [..., ...] -> embeddings [..., E] (any leading dims)."""
         parts = []
         lead = None
         if self.vector_keys:
-            vec = torch.cat([obs[k] for k in self.vector_keys], -1)
+            vec = self.vectors(obs)
             lead = vec.shape[:-1]
             parts.append(self.vec_enc(symlog(vec)))
         for k in self.image_keys:
@@ -93,8 +155,16 @@ class WorldModel(nn.Module):
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict, dict]:
         """batch: {name: [T, B, ...]} with `action` (the action before each step). Returns the
-        mean loss, the posterior states [T, B, ...] (for imagination) and metrics."""
+        mean loss over steps burn_in..T-1, the posterior states [T, B, ...] (all T steps, for
+        imagination) and metrics. Updates the running vector scale, if any, with the batch
+        first: call it on training batches only."""
+        c = self.config
+        steps = batch["reward"].shape[0]
+        if c.burn_in >= steps:
+            raise ValueError(f"burn_in {c.burn_in} leaves nothing of a {steps}-step sequence")
         self.two_hot.to(batch["reward"].device)
+        if self.vec_scale is not None:
+            self.vec_scale.update(torch.cat([batch[k] for k in self.vector_keys], -1))
         embed = self.encode(batch)
         # the scan over time runs in float32 even under bfloat16 autocast: at 16 sequences per
         # step its matmuls are too small to gain, and the casts cost more (bench/train_speed.py)
@@ -114,22 +184,39 @@ class WorldModel(nn.Module):
         )
         losses["kl"] = kl
         if self.vector_keys:
-            target = symlog(torch.cat([batch[k] for k in self.vector_keys], -1))
+            target = symlog(self.vectors(batch))
             losses["vector"] = ((self.vec_dec(feat).float() - target) ** 2).sum(-1)
         for k in self.image_keys:
             img = batch[k]
             pred = self.img_decs[k](feat.reshape(-1, feat.shape[-1])).view(img.shape)
             losses[k] = ((pred - img) ** 2).sum((-3, -2, -1))
-        losses["reward"] = self.two_hot.loss(self.reward_head(feat), batch["reward"])
-        if self.config.learn_terminations:
-            cont_target = (~batch["is_terminal"]).float()
-        else:
-            cont_target = torch.ones_like(batch["reward"])
+        reward_logits = self.reward_head(feat)
+        losses["reward"] = self.two_hot.loss(reward_logits, self.reward_target(batch))
         losses["continue"] = F.binary_cross_entropy_with_logits(
-            self.cont_head(feat)[..., 0].float(), cont_target, reduction="none"
+            self.cont_head(feat)[..., 0].float(), self.continue_target(batch), reduction="none"
         )
+        # the first burn_in steps start from a zero state mid-episode: not trained on
+        losses = {k: v[c.burn_in :] for k, v in losses.items()}
         total = sum(v.mean() for v in losses.values())
         metrics = {f"wm/{k}": v.mean().item() for k, v in losses.items()}
-        metrics["wm/kl_dyn"] = dyn.mean().item()
-        metrics["wm/kl_rep"] = rep.mean().item()
+        metrics["wm/kl_dyn"] = dyn[c.burn_in :].mean().item()
+        metrics["wm/kl_rep"] = rep[c.burn_in :].mean().item()
+        metrics.update(self._completion_metrics(reward_logits, batch["reward"]))
         return total, posts, metrics
+
+    @torch.no_grad()
+    def _completion_metrics(self, reward_logits: torch.Tensor, reward: torch.Tensor) -> dict:
+        """The reward head's mean prediction (env units: reward_offset taken off) at the steps
+        burn_in.. whose real reward exceeds diag_reward_threshold; no keys if there are none."""
+        c = self.config
+        reward = reward[c.burn_in :]
+        hits = reward > c.diag_reward_threshold
+        count = int(hits.sum())
+        if count == 0:
+            return {}
+        pred = self.two_hot.mean(reward_logits[c.burn_in :].detach())[hits] - c.reward_offset
+        return {
+            "wm/reward_pred_completion": pred.mean().item(),
+            "wm/reward_true_completion": reward[hits].mean().item(),
+            "wm/completion_steps": float(count),
+        }
