@@ -120,7 +120,7 @@ SELECT_HELP = (
 
 @app.command("eval")
 def eval_command(
-    policy: str = typer.Option(None, help="built-in policy: scripted | random | zero (default)"),
+    policy: str = typer.Option(None, help="built-in policy: scripted (default) | random | zero"),
     checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
     task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
     friction: str = typer.Option("0.2,0.3,0.4,0.5,0.6", help="comma-separated object-table mu"),
@@ -130,7 +130,7 @@ def eval_command(
     out: Path = typer.Option(None, help="write the results as JSON to this file"),
     select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:
-    """Goals completed per episode, per task and friction (docs/spec.md 9); prints a table, writes JSON."""
+    """Goals completed per episode, per task and friction (docs/spec.md section 9); prints a table, writes JSON."""
     from rich.console import Console
     from rich.table import Table
 
@@ -156,7 +156,9 @@ def eval_command(
             check_writable(out)
     except ValueError as e:
         _fail(str(e))
-    result = evaluate(config, source.make, show_progress=sys.stderr.isatty())
+    result = evaluate(
+        config, source.make, show_progress=sys.stderr.isatty(), depth_size=source.depth_size
+    )
     table = Table(
         title=f"goals per {seconds:g} s episode, policy {source.label}, {envs} envs per friction"
     )
@@ -215,7 +217,12 @@ def sweep(
         _fail(str(e))
     cells = []
     for source in sources:
-        result = evaluate(configs[source.label], source.make, show_progress=sys.stderr.isatty())
+        result = evaluate(
+            configs[source.label],
+            source.make,
+            show_progress=sys.stderr.isatty(),
+            depth_size=source.depth_size,
+        )
         cells += [{"policy": source.label, **row} for row in result["results"]]
     out.mkdir(exist_ok=True)
     common = {k: v for k, v in result["config"].items() if k != "policy"}
@@ -244,7 +251,7 @@ def render(
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
     from aerialpush.atomic_io import check_writable
-    from aerialpush.config import TASKS
+    from aerialpush.config import TASKS, EnvConfig
 
     try:
         source = _policy_source(policy, checkpoint, seed)
@@ -276,7 +283,7 @@ def render(
         seed,
         view,
         show_progress=sys.stderr.isatty(),
-        depth_size=source.depth_size,
+        depth_size=source.depth_size or EnvConfig().depth_size,  # the inset is always drawn
     )
     typer.echo(
         f"wrote {out}: {info['frames']} frames, {info['goals']} goals, return {info['return']:.0f}"

@@ -1,1 +1,318 @@
-../cli.py
+"""The `aerialpush` command line (Typer). Commands parse options, build a config, call aerialpush."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(
+    help="Aerial non-prehensile pushing: simulate, train, evaluate, render.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+
+def _fail(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+@app.callback()
+def _root() -> None:
+    """aerialpush: a caged quadrotor with an arm pushes a cube to goals on a table."""
+
+
+def _policy_source(policy: str | None, checkpoint: Path | None, seed: int):
+    """A built-in policy or a checkpoint (not both); ValueError naming a bad one."""
+    from aerialpush.policies import policy_source
+
+    if policy is not None and checkpoint is not None:
+        raise ValueError("give either --policy or --checkpoint, not both")
+    return policy_source(policy, checkpoint, seed)
+
+
+def _parse_prefill(text: str) -> tuple[str, int]:
+    """`scripted:STEPS` or `random:STEPS` -> (policy, env steps)."""
+    name, _, steps = text.partition(":")
+    if not steps.strip().isdigit():
+        raise ValueError(f"--prefill expects POLICY:STEPS (e.g. scripted:64000), got {text!r}")
+    return name.strip(), int(steps)
+
+
+@app.command()
+def train(
+    preset: str = typer.Option("cpu", help="debug | cpu | paper"),
+    task: str = typer.Option(None, help="alternating | random (default: the preset's)"),
+    envs: int = typer.Option(None, help="parallel envs (default: the preset's)"),
+    steps: int = typer.Option(None, help="env steps to train for, summed over envs"),
+    hours: float = typer.Option(None, help="wall-clock budget in hours (0: none)"),
+    logdir: Path = typer.Option(Path("runs/push"), help="run directory"),
+    seed: int = typer.Option(None, help="training seed (default 0)"),
+    device: str = typer.Option(None, help="cpu | cuda (the agent's and the physics' device)"),
+    depth: bool = typer.Option(None, "--depth/--no-depth", help="depth images as agent input"),
+    prefill: str = typer.Option(
+        None, help="POLICY:STEPS seeds the replay before training (scripted:64000, random:2048)"
+    ),
+    set_: list[str] = typer.Option(None, "--set", help="override any config field: key=value"),
+    resume: bool = typer.Option(False, help="continue the run in --logdir from its checkpoint"),
+) -> None:
+    """Train DreamerV3 on the push task; metrics, checkpoints and config land in --logdir."""
+    import dataclasses
+
+    from aerialpush.checkpoint import LATEST, CheckpointError
+    from aerialpush.config_io import apply_overrides
+    from aerialpush.train import load_run_config
+    from aerialpush.train import train as run_training
+    from aerialpush.train_config import preset as preset_config
+
+    try:
+        if resume:
+            if not (logdir / LATEST).is_file():
+                raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
+            config = load_run_config(logdir)
+        else:
+            config = preset_config(preset)
+        env_changes = {}
+        if task is not None:
+            env_changes["task"] = task
+        if envs is not None:
+            env_changes["num_envs"] = envs
+        if depth is not None:
+            env_changes["depth"] = depth
+        if device is not None:
+            env_changes["sim"] = dataclasses.replace(config.env.sim, arch=device)
+        changes = {}
+        if env_changes:
+            changes["env"] = config.env.replace(**env_changes)
+        for name, value in (("steps", steps), ("hours", hours), ("seed", seed), ("device", device)):
+            if value is not None:
+                changes[name] = value
+        if prefill is not None:
+            changes["prefill_policy"], changes["prefill_steps"] = _parse_prefill(prefill)
+        config = apply_overrides(config.replace(**changes), set_ or [])
+        if logdir.exists() and not logdir.is_dir():
+            raise ValueError(f"--logdir {logdir} exists and is not a directory")
+        if not resume and (logdir / LATEST).exists():
+            raise ValueError(f"{logdir} already holds a run; pass --resume or another --logdir")
+    except (ValueError, CheckpointError) as e:
+        _fail(str(e))
+    summary = run_training(
+        config, logdir, resume=resume, show_progress=sys.stderr.isatty(), echo=typer.echo
+    )
+    c = summary["counters"]
+    typer.echo(
+        f"{'interrupted' if summary['interrupted'] else 'done'}: {c['env_steps']} env steps, "
+        f"{c['updates']} updates, {c['seconds'] / 60:.1f} min; checkpoint {logdir / LATEST}"
+    )
+    for key, value in summary["eval"].items():
+        if key.count("/") == 2:
+            typer.echo(f"  {key}: {value:.2f}")
+
+
+CHECKPOINT_HELP = "a trained agent: checkpoint file or run directory (from `aerialpush train`)"
+SELECT_HELP = (
+    "which checkpoint of a run directory: latest, or first-goal (the paper's selection: the "
+    "earliest snapshot completing a goal on a screen of 10 envs per mu, seed 2027)"
+)
+
+
+@app.command("eval")
+def eval_command(
+    policy: str = typer.Option(None, help="built-in policy: scripted | random | zero (default)"),
+    checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
+    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
+    friction: str = typer.Option("0.2,0.3,0.4,0.5,0.6", help="comma-separated object-table mu"),
+    envs: int = typer.Option(100, help="envs per friction value"),
+    seconds: float = typer.Option(100.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="evaluation seed (distinct from training seeds)"),
+    out: Path = typer.Option(None, help="write the results as JSON to this file"),
+    select: str = typer.Option("latest", help=SELECT_HELP),
+) -> None:
+    """Goals completed per episode, per task and friction (docs/spec.md 9); prints a table, writes JSON."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.evaluate import EvalConfig, evaluate, parse_frictions, results_table_rows
+    from aerialpush.snapshot_selection import resolve_checkpoint
+
+    try:
+        if checkpoint is not None:
+            checkpoint = resolve_checkpoint(checkpoint, select, typer.echo)
+        elif select != "latest":
+            raise ValueError("--select needs --checkpoint")
+        source = _policy_source(policy, checkpoint, seed)
+        config = EvalConfig(
+            policy=source.label,
+            tasks=tuple(task) if task else ("alternating", "random"),
+            frictions=parse_frictions(friction),
+            envs=envs,
+            seconds=seconds,
+            seed=seed,
+        )
+        if out is not None:
+            check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    result = evaluate(
+        config, source.make, show_progress=sys.stderr.isatty(), depth_size=source.depth_size
+    )
+    table = Table(
+        title=f"goals per {seconds:g} s episode, policy {source.label}, {envs} envs per friction"
+    )
+    for col in ("task", "friction", "mean", "std"):
+        table.add_column(col, justify="right")
+    for row in results_table_rows(result["results"]):
+        table.add_row(*row)
+    Console().print(table)
+    if out is not None:
+        from aerialpush.atomic_io import write_json_atomic
+
+        write_json_atomic(out, result)
+        typer.echo(f"results: {out}")
+
+
+@app.command()
+def sweep(
+    friction: str = typer.Option("0.2:0.6:0.1", help="lo:hi:step (inclusive) or a comma list"),
+    policy: list[str] = typer.Option(None, help="built-in policy (repeatable; default scripted)"),
+    checkpoint: list[Path] = typer.Option(None, help=CHECKPOINT_HELP + " (repeatable)"),
+    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
+    envs: int = typer.Option(100, help="envs per friction value"),
+    seconds: float = typer.Option(100.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="evaluation seed"),
+    out: Path = typer.Option(Path("sweep"), help="output directory (created if missing)"),
+    select: str = typer.Option("latest", help=SELECT_HELP),
+) -> None:
+    """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
+    from aerialpush.evaluate import EvalConfig, evaluate
+    from aerialpush.policies import policy_source
+    from aerialpush.snapshot_selection import resolve_checkpoint
+    from aerialpush.sweep import parse_friction_spec, write_sweep
+
+    try:
+        chosen = [resolve_checkpoint(path, select, typer.echo) for path in checkpoint or []]
+        sources = [policy_source(None, path) for path in chosen]
+        names = list(policy) if policy else ([] if sources else ["scripted"])
+        sources += [policy_source(name, None, seed) for name in names]
+        frictions = parse_friction_spec(friction)
+        configs = {
+            source.label: EvalConfig(
+                policy=source.label,
+                tasks=tuple(task) if task else ("alternating", "random"),
+                frictions=frictions,
+                envs=envs,
+                seconds=seconds,
+                seed=seed,
+            )
+            for source in sources
+        }
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out} exists and is not a directory")
+        if not out.parent.is_dir():
+            raise ValueError(f"directory {out.parent} does not exist")
+    except ValueError as e:
+        _fail(str(e))
+    cells = []
+    for source in sources:
+        result = evaluate(
+            configs[source.label],
+            source.make,
+            show_progress=sys.stderr.isatty(),
+            depth_size=source.depth_size,
+        )
+        cells += [{"policy": source.label, **row} for row in result["results"]]
+    out.mkdir(exist_ok=True)
+    common = {k: v for k, v in result["config"].items() if k != "policy"}
+    paths = write_sweep(out, cells, {**common, "policies": [s.label for s in sources]})
+    for row in cells:
+        typer.echo(
+            f"{row['policy']:>9} {row['task']:>11} mu={row['friction']:.2f} goals {row['completions_mean']:.2f} +- {row['completions_std']:.2f}"
+        )
+    typer.echo("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+@app.command()
+def render(
+    policy: str = typer.Option(None, help="built-in policy: scripted (default) | random | zero"),
+    checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
+    task: str = typer.Option("alternating", help="alternating | random"),
+    friction: float = typer.Option(0.4, help="object-table mu, in [0, 2]"),
+    seconds: float = typer.Option(30.0, help="episode length (s)"),
+    seed: int = typer.Option(12345, help="seed (random goals, random policy)"),
+    out: Path = typer.Option(Path("episode.mp4"), help="output MP4 file"),
+    width: int = typer.Option(640, help="frame width (px), at least 640"),
+    height: int = typer.Option(360, help="frame height (px), at least 360"),
+    camera: str = typer.Option(
+        "fixed", help="fixed | follow (keeps the vehicle and the cube in view)"
+    ),
+) -> None:
+    """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.config import TASKS, EnvConfig
+
+    try:
+        source = _policy_source(policy, checkpoint, seed)
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+        if not 0.0 <= friction <= 2.0:
+            raise ValueError(f"friction {friction} is outside [0, 2]")
+        if not seconds >= 0.1:
+            raise ValueError(f"seconds must be at least one step (0.1 s), got {seconds}")
+        if width < 640 or height < 360:
+            raise ValueError(f"frames must be at least 640x360, got {width}x{height}")
+        if out.suffix.lower() != ".mp4":
+            raise ValueError(f"--out must be an .mp4 file, got {out}")
+        check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    from aerialpush.video import ViewConfig, render_episode
+
+    try:
+        view = ViewConfig(width=width, height=height, camera=camera)
+    except ValueError as e:
+        _fail(str(e))
+    info = render_episode(
+        out,
+        source.make,
+        task,
+        friction,
+        seconds,
+        seed,
+        view,
+        show_progress=sys.stderr.isatty(),
+        depth_size=source.depth_size or EnvConfig().depth_size,  # the inset is always drawn
+    )
+    typer.echo(
+        f"wrote {out}: {info['frames']} frames, {info['goals']} goals, return {info['return']:.0f}"
+    )
+
+
+@app.command()
+def curves(
+    logdir: list[Path] = typer.Argument(..., help="run directories (each with metrics.jsonl)"),
+    out: Path = typer.Option(Path("learning_curve.png"), help="output PNG"),
+) -> None:
+    """Learning curves of training runs: return and goals per episode vs env steps and hours."""
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.learning_curve import plot_runs
+
+    try:
+        for d in logdir:
+            if not (d / "metrics.jsonl").is_file():
+                raise ValueError(f"{d} holds no metrics.jsonl (not a training run directory)")
+        check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    plot_runs(list(logdir), out)
+    typer.echo(f"wrote {out}")
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

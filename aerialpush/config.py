@@ -111,7 +111,7 @@ class EnvConfig:
 
 
 def training_friction(num_envs: int, low: Sequence[float], high: Sequence[float]) -> list[float]:
-    """SPEC section 7: N envs split evenly over two ranges (the first gets the odd one out)."""
+    """docs/spec.md section 7: N envs split evenly over two ranges (the first gets the odd one out)."""
     n_low = (num_envs + 1) // 2
     n_high = num_envs - n_low
 

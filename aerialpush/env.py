@@ -15,19 +15,35 @@ from __future__ import annotations
 import torch
 
 from aerialpush import task
+from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyViews
 from aerialpush.config import EnvConfig, friction_values
-from aerialpush.kernels import world as kworld
-from aerialpush.simulator import Simulator
+from aerialpush.simulator import Simulator, Touch
+
+PRIVILEGED_PREFIX = "priv/"
+
+
+def privileged_bodies(obs: dict[str, torch.Tensor]) -> BodyViews:
+    """The true body states carried by an observation's `priv/...` entries."""
+    parts = {
+        body: BodyView(**{name: obs[f"{PRIVILEGED_PREFIX}{body}_{name}"] for name in BODY_FIELDS})
+        for body in BODY_NAMES
+    }
+    return BodyViews(**parts)
 
 
 class PushEnv:
     """N push-task episodes in lockstep on one `Simulator` (`env.sim`).
 
-    Observation dict (all batch first): `state` [N, 16] float32 (SPEC 5), `depth` [N, 1, H, W]
+    Observation dict (all batch first): `state` [N, 16] float32 (docs/spec.md section 5), `depth` [N, 1, H, W]
     float32 in [0, 1] when enabled, `reward` [N] float32, `is_first`, `is_last`, `is_terminal` [N]
     bool, and `log/...` [N] float32 entries: `log/goals_completed` (this episode so far), one
     `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`, and `log/end_cause`:
     on the step that ends an episode the index of its cause in `task.END_CAUSES` (0 otherwise).
+
+    Privileged entries `priv/<body>_<field>` (vehicle and object pos [N, 3] m, quat [N, 4],
+    vel [N, 3] m/s, omega [N, 3] rad/s, in W) and `priv/goal_xy` [N, 2] m are the true state for
+    privileged baselines (the scripted pusher) and for rendering. Like `log/...` they are not part
+    of `obs_space`: learners and replay never see them.
     """
 
     action_dim = 4
@@ -85,6 +101,10 @@ class PushEnv:
         return (self.action_dim,), -1.0, 1.0
 
     # ------------------------------------------------------------------ API
+    def seed(self, seed: int) -> None:
+        """Reseed the random-goal generator (the next resets draw from it)."""
+        self._goals.generator.manual_seed(int(seed))
+
     def reset(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Start new episodes in all envs (or where mask [N] is True); returns the observation."""
         mask = self._check_mask(mask)
@@ -136,13 +156,13 @@ class PushEnv:
 
     # ------------------------------------------------------------------ internals
     def _kinematics(self) -> task.Kinematics:
-        return task.kinematics(self.sim.raw_state(), self._m_origin)
+        return task.kinematics(self.sim.bodies(), self._m_origin)
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         if not mask.any():
             return
         self.sim.reset(mask)
-        start_xy = self.sim.start_state()[1, 0:2].float().expand(int(mask.sum()), 2)
+        start_xy = self.sim.start_bodies().object.pos[:2].float().expand(int(mask.sum()), 2)
         self.goal_xy[mask] = self._goals.first(start_xy).to(self.goal_xy.dtype)
         self.prev_object_xy[mask] = start_xy
         for counter in (
@@ -157,10 +177,10 @@ class PushEnv:
         """[N] int64: the index in task.END_CAUSES of the termination that holds, 0 if none
         (updates the contact and off-table counters)."""
         cfg = self.config
-        room = touch[:, kworld.TOUCH_VEHICLE_ROOM].bool()
-        table = touch[:, kworld.TOUCH_VEHICLE_TABLE].bool() & (not cfg.eval_mode)
+        room = touch[:, Touch.VEHICLE_ROOM].bool()
+        table = touch[:, Touch.VEHICLE_TABLE].bool() & (not cfg.eval_mode)
         self.contact_steps = torch.where(room | table, self.contact_steps + 1, 0)
-        on_table = touch[:, kworld.TOUCH_OBJECT_TABLE].bool()
+        on_table = touch[:, Touch.OBJECT_TABLE].bool()
         self.off_table_steps = torch.where(on_table, 0, self.off_table_steps + 1)
         far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
         broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
@@ -198,6 +218,13 @@ class PushEnv:
         }
         for name, value in terms.items():
             obs[f"log/reward_{name}"] = value.float()
+        bodies = self.sim.bodies()
+        for body in BODY_NAMES:
+            for name in BODY_FIELDS:
+                obs[f"{PRIVILEGED_PREFIX}{body}_{name}"] = getattr(
+                    getattr(bodies, body), name
+                ).clone()
+        obs[f"{PRIVILEGED_PREFIX}goal_xy"] = self.goal_xy.clone()
         if self._depth_buf is not None:
             obs["depth"] = (
                 self.sim.render_depth(self.config.depth_size, out=self._depth_buf).float().clone()

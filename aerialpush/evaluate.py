@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol (SPEC 9): goals completed per 100 s episode, per task and friction.
+"""The paper's evaluation protocol (docs/spec.md section 9): goals completed per 100 s episode, per task and friction.
 
 All frictions of a task run in one batched env (N = envs x frictions) in evaluation mode; each env
 plays exactly one episode (a terminated env's count stops at its termination).
@@ -10,12 +10,12 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
-import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from aerialpush.config import TASKS, EnvConfig, SimConfig
 from aerialpush.env import PushEnv
 from aerialpush.policies import Policy
+from aerialpush.rollout import rollout
 
 DEFAULT_FRICTIONS = (0.2, 0.3, 0.4, 0.5, 0.6)
 DEFAULT_EVAL_SEED = 12345  # distinct from the training seeds (0, 1, ...)
@@ -56,32 +56,27 @@ def evaluate_task(
     make_policy: Callable[[PushEnv], Policy],
     progress: Progress | None = None,
     envs: dict | None = None,
+    depth_size: int = 0,
 ) -> list[dict]:
     """Run one task at every friction; returns one result row per friction.
 
     envs: an optional cache of evaluation envs, filled on first use and reused by later calls
     with the same config (training's periodic evaluation: the kernels compile and the Taichi
     fields are allocated once, not at every evaluation). A reused env draws new random goals.
+    depth_size: px of the depth images the policy needs (0: none; see PolicySource).
     """
-    env = _eval_env(task, config, 0, envs)
+    env = _eval_env(task, config, depth_size, envs)
     policy = make_policy(env)
-    if policy.needs_depth:  # the policy decides whether it needs depth images (and their size)
-        env = _eval_env(task, config, getattr(policy, "depth_size", 64), envs)
-        policy = make_policy(env)
     steps = env.config.episode_steps
     bar = progress.add_task(f"{task}", total=steps) if progress is not None else None
-    obs = env.reset()
-    goals = torch.zeros(env.num_envs, dtype=torch.long)
-    finished = torch.zeros(env.num_envs, dtype=torch.bool)
-    for _ in range(steps):
-        policy.reset(obs["is_first"])
-        obs = env.step(policy.act(obs, env))
-        goals = torch.where(finished, goals, obs["log/goals_completed"].long())
-        finished |= obs["is_last"]
+
+    def advance(k: int, obs: dict) -> None:
         if progress is not None:
             progress.advance(bar)
+
+    result = rollout(env, policy, steps, advance)
     frictions = config.frictions
-    per_friction = goals.view(len(frictions), config.envs)
+    per_friction = result.goals.view(len(frictions), config.envs)
     rows = []
     for k, m in enumerate(frictions):
         values = per_friction[k].double()
@@ -124,7 +119,10 @@ def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None
 
 
 def evaluate(
-    config: EvalConfig, make_policy: Callable[[PushEnv], Policy], show_progress: bool = True
+    config: EvalConfig,
+    make_policy: Callable[[PushEnv], Policy],
+    show_progress: bool = True,
+    depth_size: int = 0,
 ) -> dict:
     """All tasks of `config`: {"results": [...], "config": {...}} (the `aerialpush eval` JSON)."""
     rows: list[dict] = []
@@ -136,7 +134,7 @@ def evaluate(
     )
     with Progress(*columns, transient=True, disable=not show_progress) as progress:
         for task in config.tasks:
-            rows += evaluate_task(task, config, make_policy, progress)
+            rows += evaluate_task(task, config, make_policy, progress, depth_size=depth_size)
     return {"results": rows, "config": asdict(config)}
 
 

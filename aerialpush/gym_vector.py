@@ -38,7 +38,7 @@ class PushVectorEnv(gym.vector.VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None:
-            self.env._goals.generator.manual_seed(seed)
+            self.env.seed(seed)
         mask = None if options is None else options.get("reset_mask")
         model, info = self._split(self.env.reset(mask))
         return model, info

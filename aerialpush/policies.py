@@ -1,8 +1,10 @@
-"""Policies for evaluation and rendering: the built-ins `scripted`, `random`, `zero`, and a
-trained agent from a checkpoint.
+"""Policies for evaluation, rendering and prefill: the built-ins `scripted`, `random`, `zero`,
+and a trained agent from a checkpoint.
 
-A policy maps the env's observation (and, for the privileged scripted controller, the env itself)
-to actions [N, 4] in [-1, 1]; `reset(mask)` is called with `is_first` every step.
+A policy maps an observation dict to actions [N, 4] in [-1, 1] (`act(obs)`), resetting whatever
+per-env state it keeps where `obs["is_first"]`. The privileged scripted controller reads the
+observation's `priv/...` entries (the true state), which no learner sees. Whether a policy needs
+depth images, and of which size, is declared before any env is built (`PolicySource.depth_size`).
 """
 
 from __future__ import annotations
@@ -14,82 +16,60 @@ from typing import Protocol
 
 import torch
 
-from aerialpush.env import PushEnv
+from aerialpush.env import PushEnv, privileged_bodies
 from aerialpush.scripted import ScriptedPusher
 
 BUILTIN_POLICIES = ("scripted", "random", "zero")
 
 
 class Policy(Protocol):
-    needs_depth: bool
-
-    def reset(self, mask: torch.Tensor) -> None: ...
-
-    def act(self, obs: dict[str, torch.Tensor], env: PushEnv) -> torch.Tensor: ...
+    def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor: ...
 
 
 class ScriptedPolicy:
-    """The privileged scripted pusher (aerialpush.scripted)."""
-
-    needs_depth = False
+    """The privileged scripted pusher (aerialpush.scripted), from the `priv/...` entries."""
 
     def __init__(self, env: PushEnv):
         self.pusher = ScriptedPusher.for_env(env)
 
-    def reset(self, mask: torch.Tensor) -> None:
-        self.pusher.reset(mask)
-
-    def act(self, obs, env: PushEnv) -> torch.Tensor:
-        return self.pusher.act(env.sim.raw_state(), env.goal_xy)
+    def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        self.pusher.reset(obs["is_first"])
+        return self.pusher.act(privileged_bodies(obs), obs["priv/goal_xy"])
 
 
 class AgentPolicy:
-    """A trained agent acting greedily (the policy's mode) with its own recurrent state.
+    """A trained agent acting greedily (the policy's mode, or sampled with explore) with its own
+    recurrent state, which resets on is_first."""
 
-    trained_env: the EnvConfig the agent was trained with (decides whether it sees depth)."""
-
-    def __init__(self, agent, env: PushEnv, trained_env, explore: bool = False):
-        self.needs_depth = bool(trained_env.depth)
-        self.depth_size = trained_env.depth_size
+    def __init__(self, agent, env: PushEnv, explore: bool = False):
         self.actor = agent.recurrent_actor(env.num_envs)
         self.explore = explore
 
-    def reset(self, mask: torch.Tensor) -> None:
-        pass  # the recurrent state resets on is_first
-
-    def act(self, obs, env: PushEnv) -> torch.Tensor:
+    def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         return self.actor.act(obs, explore=self.explore)
 
 
 class RandomPolicy:
     """Uniform actions in [-1, 1]^4 from a seeded generator."""
 
-    needs_depth = False
-
     def __init__(self, env: PushEnv, seed: int = 0):
         self.num_envs = env.num_envs
+        self.action_dim = env.action_dim
         self.generator = torch.Generator().manual_seed(seed)
 
-    def reset(self, mask: torch.Tensor) -> None:
-        pass
-
-    def act(self, obs, env: PushEnv) -> torch.Tensor:
-        return torch.rand(self.num_envs, 4, generator=self.generator) * 2 - 1
+    def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.rand(self.num_envs, self.action_dim, generator=self.generator) * 2 - 1
 
 
 class ZeroPolicy:
     """Action 0: half speed straight ahead (the paper's mapping), no climb, no yaw."""
 
-    needs_depth = False
-
     def __init__(self, env: PushEnv):
         self.num_envs = env.num_envs
+        self.action_dim = env.action_dim
 
-    def reset(self, mask: torch.Tensor) -> None:
-        pass
-
-    def act(self, obs, env: PushEnv) -> torch.Tensor:
-        return torch.zeros(self.num_envs, 4)
+    def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.zeros(self.num_envs, self.action_dim)
 
 
 def check_policy(name: str) -> None:
@@ -110,11 +90,15 @@ def builtin_policy(name: str, env: PushEnv, seed: int = 0) -> Policy:
 @dataclass(frozen=True)
 class PolicySource:
     """A resolved policy: a label for tables and plots, a factory for a given env, and the depth
-    image size it needs (a checkpoint's agent sees the images it was trained on)."""
+    image size it needs, 0 for none (a checkpoint's agent sees the images it was trained on)."""
 
     label: str
     make: Callable[[PushEnv], Policy]
-    depth_size: int = 64
+    depth_size: int = 0
+
+    @property
+    def needs_depth(self) -> bool:
+        return self.depth_size > 0
 
 
 def policy_source(
@@ -128,8 +112,8 @@ def policy_source(
         agent, config = load_agent(checkpoint, device)
         return PolicySource(
             label=str(checkpoint),
-            make=lambda env: AgentPolicy(agent, env, config.env),
-            depth_size=config.env.depth_size,
+            make=lambda env: AgentPolicy(agent, env),
+            depth_size=config.env.depth_size if config.env.depth else 0,
         )
     name = policy or "scripted"
     check_policy(name)

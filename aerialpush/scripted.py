@@ -3,7 +3,7 @@
 It pokes the cube with the tip of the arm. The force runs along the arm, near the body's centre:
 a quadrotor's yaw authority is far too weak to hold a sideways push at the arm's 0.3 m lever. The
 controller reads the true vehicle, cube and goal states and outputs actions that go through the
-same action mapping and Lee velocity controller as an agent's (SPEC 4). Per env, a state machine:
+same action mapping and Lee velocity controller as an agent's (docs/spec.md section 4). Per env, a state machine:
 
 1. `approach`: fly the tip, above the cube's top, to a pre-push point `standoff` behind the contact
    point while yawing onto the push direction. A tip below the cube's top next to the cube climbs
@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import torch
 
+from aerialpush.body_views import BodyViews
 from aerialpush.task import quat_to_matrix
 
 APPROACH, DESCEND, PUSH, BACKOFF = 0, 1, 2, 3
@@ -153,17 +154,19 @@ class ScriptedPusher:
         self.v_push[mask] = 0.0
         self.last_goal[mask] = float("nan")
 
-    def act(self, raw_state: torch.Tensor, goal_xy: torch.Tensor) -> torch.Tensor:
-        """raw_state [N, 2, 13] (Simulator.raw_state), goal_xy [N, 2] -> action [N, 4] in [-1, 1]."""
+    def act(self, bodies: BodyViews, goal_xy: torch.Tensor) -> torch.Tensor:
+        """True body states ([N, ...], e.g. `env.privileged_bodies(obs)`), goal_xy [N, 2] ->
+        action [N, 4] in [-1, 1]."""
         c = self.config
-        raw = raw_state.float().cpu()
+        vehicle, cube_body = bodies.vehicle, bodies.object
         goal = goal_xy.float().cpu()
-        rot = quat_to_matrix(raw[:, 0, 3:7])
-        p_v, p_o = raw[:, 0, 0:3], raw[:, 1, 0:3]
+        rot = quat_to_matrix(vehicle.quat.float().cpu())
+        p_v, p_o = vehicle.pos.float().cpu(), cube_body.pos.float().cpu()
+        v_v = vehicle.vel.float().cpu()
         tip = p_v + rot @ self.tip
         yaw = torch.atan2(rot[:, 1, 0], rot[:, 0, 0])
         pitch = torch.asin((-rot[:, 2, 0]).clamp(-1.0, 1.0))  # nose-down positive
-        rot_o = quat_to_matrix(raw[:, 1, 3:7])
+        rot_o = quat_to_matrix(cube_body.quat.float().cpu())
         cube_yaw = _cube_yaw(rot_o)
         # cube tilt (rad): how far its most vertical axis is from the vertical
         cube_tilt = torch.acos(rot_o[:, 2, :].abs().max(-1).values.clamp(max=1.0))
@@ -231,7 +234,7 @@ class ScriptedPusher:
         phase = torch.where((phase == DESCEND) & (xy_err > 2 * c.aligned_position), APPROACH, phase)
         aligned = (xy_err < c.aligned_position) & (yaw_err.abs() < c.aligned_yaw)
         phase = torch.where((phase == APPROACH) & aligned, DESCEND, phase)
-        settled = raw[:, 0, 9].abs() < c.settled_climb  # the descent has stopped
+        settled = v_v[:, 2].abs() < c.settled_climb  # the descent has stopped
         at_height = ((tip[:, 2] - c.push_height).abs() < c.at_height_tol) & settled
         phase = torch.where((phase == DESCEND) & at_height, PUSH, phase)
         self.phase = phase
@@ -260,7 +263,7 @@ class ScriptedPusher:
         target = torch.minimum(
             target, (c.edge_slowdown * (edge_room - c.edge_margin)).clamp_min(0.0)
         )
-        speed_along = (raw[:, 0, 7:9] * u).sum(-1)
+        speed_along = (v_v[:, :2] * u).sum(-1)
         touching = pushing & (gap < c.contact_gap)
         shortfall = target - speed_along
         boost = torch.where(
@@ -301,7 +304,7 @@ class ScriptedPusher:
         return self._to_action(v_xy, v_z, c.yaw_gain * yaw_err, yaw)
 
     def _to_action(self, v_xy, v_z, yaw_rate, yaw) -> torch.Tensor:
-        """Invert the action mapping (SPEC 4) for W-frame velocity set points."""
+        """Invert the action mapping (docs/spec.md section 4) for W-frame velocity set points."""
         speed_xy, speed_z, heading_max, yaw_rate_max = self.limits
         cos, sin = torch.cos(yaw), torch.sin(yaw)
         vx = cos * v_xy[:, 0] + sin * v_xy[:, 1]  # into the yaw frame

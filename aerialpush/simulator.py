@@ -17,14 +17,18 @@ quaternions are (w, x, y, z) and rotate body to world.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import torch
 
 from aerialpush.arguments import finite_real, per_env, real_tensor, unit_quaternions, whole_number
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
+from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyViews, body_index, field_columns
 from aerialpush.config import SimConfig
 from aerialpush.kernels import world as kworld
+from aerialpush.kernels.shaded import render_shaded
 from aerialpush.runtime import init_taichi, torch_dtype
 
 
@@ -45,14 +49,18 @@ class BodyState:
     # object-room contact at any substep of the last advance call
 
 
-TOUCH_NAMES = ("vehicle_object", "vehicle_table", "vehicle_room", "object_table", "object_room")
+class Touch(IntEnum):
+    """Columns of the contact flags (`Simulator.state_touch()`, `BodyState.touch`)."""
+
+    VEHICLE_OBJECT = kworld.TOUCH_VEHICLE_OBJECT
+    VEHICLE_TABLE = kworld.TOUCH_VEHICLE_TABLE
+    VEHICLE_ROOM = kworld.TOUCH_VEHICLE_ROOM  # floor, walls, ceiling
+    OBJECT_TABLE = kworld.TOUCH_OBJECT_TABLE
+    OBJECT_ROOM = kworld.TOUCH_OBJECT_ROOM
+
+
+TOUCH_NAMES = tuple(flag.name.lower() for flag in sorted(Touch))
 MAX_IMAGE_SIZE = 4096  # px, per side of a rendered image
-_BODY_FIELDS = {
-    "pos": slice(0, 3),
-    "quat": slice(3, 7),
-    "vel": slice(7, 10),
-    "omega": slice(10, 13),
-}
 
 
 class Simulator:
@@ -85,6 +93,7 @@ class Simulator:
         self.world = kworld.World(num_envs, self.params)
         n, opts = num_envs, dict(device=self.device, dtype=self.dtype)
         self._state = torch.zeros(n, 2, kworld.STATE_WIDTH, **opts)
+        self._views = BodyViews.of(self._state)  # named views of the mirror, built once
         self._thrust = torch.zeros(n, 4, **opts)
         self._touch = torch.zeros(n, kworld.NUM_TOUCH_FLAGS, device=self.device, dtype=torch.int32)
         self._mu = torch.full((n,), 0.5, **opts)
@@ -92,6 +101,7 @@ class Simulator:
         self._command = torch.zeros(n, 4, **opts)
         self._no_camera_pose = torch.zeros(n, 7, **opts)  # unused with the vehicle camera
         self._self_views: dict[tuple[int, int], torch.Tensor] = {}
+        self._images: dict[tuple, torch.Tensor] = {}  # render_rgb's output buffers
         self._mode = kworld.MODE_VELOCITY
         self._fresh = False
         self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
@@ -120,10 +130,22 @@ class Simulator:
     def start_state(self) -> torch.Tensor:
         """The [2, 13] start state (vehicle, object) from the assets."""
         s = torch.zeros(2, kworld.STATE_WIDTH, device=self.device, dtype=self.dtype)
-        s[0, 0:3] = torch.tensor(self.assets.vehicle_start)
-        s[1, 0:3] = torch.tensor(self.assets.object_start)
-        s[:, 3] = 1.0
+        start = BodyViews.of(s)
+        start.vehicle.pos[:] = torch.tensor(self.assets.vehicle_start)
+        start.object.pos[:] = torch.tensor(self.assets.object_start)
+        start.vehicle.quat[0] = start.object.quat[0] = 1.0  # w: identity rotation
         return s
+
+    def start_bodies(self) -> BodyViews:
+        """The start poses as named [..] views of `start_state()` (e.g. `.object.pos` [3])."""
+        return BodyViews.of(self.start_state())
+
+    def bodies(self) -> BodyViews:
+        """Named views of the current state (`.vehicle.pos` [N, 3], `.object.quat` [N, 4], ...),
+        shared with the simulator's buffer: read-only, valid until the next advance or reset
+        (call again to read the new state; the views are the same objects, refreshed in place)."""
+        self._refresh()
+        return self._views
 
     def raw_state(self) -> torch.Tensor:
         """The [N, 2, 13] state buffer (bodies vehicle, object; pos, quat, vel, omega). Read-only view."""
@@ -132,12 +154,12 @@ class Simulator:
 
     def state(self) -> BodyState:
         """A copy of every env's body states, rotor thrusts and contact flags."""
-        self._refresh()
-        s = self._state
-        parts = {}
-        for body, index in (("vehicle", 0), ("object", 1)):
-            for name, sl in _BODY_FIELDS.items():
-                parts[f"{body}_{name}"] = s[:, index, sl].clone()
+        views = self.bodies().clone()
+        parts = {
+            f"{body}_{name}": getattr(getattr(views, body), name)
+            for body in BODY_NAMES
+            for name in BODY_FIELDS
+        }
         return BodyState(**parts, rotor_thrust=self._thrust.clone(), touch=self._touch.bool())
 
     def state_touch(self) -> torch.Tensor:
@@ -160,16 +182,16 @@ class Simulator:
                 thrust[:] = per_env(key, self._as_tensor(key, value), self.num_envs, (4,))
                 continue
             body, _, name = key.partition("_")
-            if body not in ("vehicle", "object") or name not in _BODY_FIELDS:
-                fields = [f"{b}_{n}" for b in ("vehicle", "object") for n in _BODY_FIELDS]
+            if body not in BODY_NAMES or name not in BODY_FIELDS:
+                fields = [f"{b}_{n}" for b in BODY_NAMES for n in BODY_FIELDS]
                 raise ValueError(
                     f"unknown state field {key!r}; choose from {', '.join(fields)}, rotor_thrust"
                 )
-            sl = _BODY_FIELDS[name]
+            sl = field_columns(name)
             value = per_env(key, self._as_tensor(key, value), self.num_envs, (sl.stop - sl.start,))
             if name == "quat":
                 unit_quaternions(key, value)  # the kernel normalises; a zero one cannot be
-            state[:, 0 if body == "vehicle" else 1, sl] = value
+            state[:, body_index(body), sl] = value
         self._write(state, thrust, mask)
 
     def _write(self, state: torch.Tensor, thrust: torch.Tensor, mask: torch.Tensor | None) -> None:
@@ -230,7 +252,7 @@ class Simulator:
 
     # ------------------------------------------------------------------ commands
     def command_action(self, action) -> None:
-        """Paper action a [N, 4] in [-1, 1] (clipped): speed, heading, climb, yaw rate (SPEC 4)."""
+        """Paper action a [N, 4] in [-1, 1] (clipped): speed, heading, climb, yaw rate (docs/spec.md section 4)."""
         self._set_command("action", action, kworld.MODE_ACTION)
 
     def command_velocity(self, velocity, yaw_rate=None) -> None:
@@ -319,6 +341,36 @@ class Simulator:
             self.world.render_depth(
                 out.view(self.num_envs, h, w), poses.contiguous(), 0, self._self_view(h, w)
             )
+        return out
+
+    def render_rgb(
+        self,
+        camera_pose,
+        size: int | tuple[int, int] = (360, 640),
+        hfov_deg: float = 70.0,
+        env: int = 0,
+    ) -> torch.Tensor:
+        """A shaded colour image [H, W, 3] in [0, 1] of env `env` (the whole vehicle drawn).
+
+        camera_pose: [7] position (m, W) and quaternion (w x y z, normalised here) of a camera
+        looking along its +x axis with +z up; hfov_deg: horizontal field of view in (0, 180).
+        The returned tensor is reused by the next call with the same size (copy it to keep it).
+        """
+        h, w = self._image_size(size)
+        env = whole_number("env", env, 0, self.num_envs - 1)
+        hfov_deg = finite_real("hfov_deg", hfov_deg)
+        if not 0.0 < hfov_deg < 180.0:
+            raise ValueError(f"hfov_deg must lie in (0, 180), got {hfov_deg}")
+        pose = self._as_tensor("camera_pose", camera_pose)
+        if tuple(pose.shape) != (7,):
+            raise ValueError(f"camera_pose must have shape [7], got {list(pose.shape)}")
+        poses = torch.zeros(self.num_envs, 7, device=self.device, dtype=self.dtype)
+        poses[env] = torch.cat([pose[:3], unit_quaternions("camera_pose", pose[3:])])
+        key = ("rgb", h, w)
+        if key not in self._images:
+            self._images[key] = torch.zeros(h, w, 3, device=self.device, dtype=self.dtype)
+        out = self._images[key]
+        render_shaded(self.world, out, poses, env, math.tan(math.radians(hfov_deg) / 2))
         return out
 
     @staticmethod

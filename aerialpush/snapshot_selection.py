@@ -52,7 +52,7 @@ def first_goal_snapshot(
     screened: list[Screened] = []
     for path in run_snapshots(run_dir):
         source = policy_source(None, path)
-        result = evaluate(screen, source.make, show_progress=False)
+        result = evaluate(screen, source.make, show_progress=False, depth_size=source.depth_size)
         goals = sum(sum(row["completions"]) for row in result["results"])
         screened.append(Screened(path, int(path.stem.split("_")[1]), goals))
         echo(f"screen {path.name}: {goals} goals")

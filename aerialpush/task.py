@@ -1,4 +1,4 @@
-"""The push task: observation vector, reward terms, goals and termination tests (SPEC 5-7).
+"""The push task: observation vector, reward terms, goals and termination tests (docs/spec.md sections 5-7).
 
 Pure functions of batched body states (torch, [N, ...]); the environment (env.py) owns the episode
 bookkeeping and calls these.
@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import torch
 
+from aerialpush.body_views import BodyViews
 from aerialpush.config import EnvConfig, RewardConfig
 
 STATE_DIM = 16
@@ -74,18 +75,18 @@ class Kinematics:
     vehicle_pos: torch.Tensor  # [N, 3]
 
 
-def kinematics(raw: torch.Tensor, manipulator_origin: torch.Tensor) -> Kinematics:
-    """raw [N, 2, 13] simulator state -> Kinematics; manipulator_origin [3] in B."""
-    rot = quat_to_matrix(raw[:, 0, 3:7])
-    p_v = raw[:, 0, 0:3]
+def kinematics(bodies: BodyViews, manipulator_origin: torch.Tensor) -> Kinematics:
+    """Body states ([N, ...] views, Simulator.bodies()) -> Kinematics; manipulator_origin [3] in B."""
+    vehicle = bodies.vehicle
+    rot = quat_to_matrix(vehicle.quat)
     # elementwise products instead of batched 3x3 matmuls: much cheaper in torch for [N, 3, 3]
     return Kinematics(
         rot=rot,
-        p_m=p_v + (rot * manipulator_origin).sum(-1),
-        p_o=raw[:, 1, 0:3],
-        vel_body=to_body(rot, raw[:, 0, 7:10]),
-        omega_body=to_body(rot, raw[:, 0, 10:13]),
-        vehicle_pos=p_v,
+        p_m=vehicle.pos + (rot * manipulator_origin).sum(-1),
+        p_o=bodies.object.pos,
+        vel_body=to_body(rot, vehicle.vel),
+        omega_body=to_body(rot, vehicle.omega),
+        vehicle_pos=vehicle.pos,
     )
 
 
@@ -101,7 +102,7 @@ def goal_distance(p_o_xy: torch.Tensor, goal_xy: torch.Tensor) -> torch.Tensor:
 def observation(
     kin: Kinematics, goal: torch.Tensor, d_og: torch.Tensor, delta_d_og: torch.Tensor
 ) -> torch.Tensor:
-    """SPEC 5 state vector [N, 16]: roll, pitch, v_B, w_B, d_mo, u_mo (M), d_og^xy, delta d_og^xy,
+    """docs/spec.md section 5 state vector [N, 16]: roll, pitch, v_B, w_B, d_mo, u_mo (M), d_og^xy, delta d_og^xy,
     u_mg^xy (M, normalised in 2-D). goal [N, 3] in W."""
     rot = kin.rot
     roll = torch.atan2(rot[:, 2, 1], rot[:, 2, 2])
@@ -123,7 +124,7 @@ def reward_terms(
     cfg: RewardConfig,
     completion_radius: float,
 ) -> dict[str, torch.Tensor]:
-    """SPEC 6 reward terms, each [N]; their sum is the reward."""
+    """docs/spec.md section 6 reward terms, each [N]; their sum is the reward."""
     d_mo_xy = (kin.p_m[:, :2] - kin.p_o[:, :2]).norm(dim=-1)
     d_mo_z = (kin.p_m[:, 2] - kin.p_o[:, 2]).abs()
     d_q = (1.0 - kin.rot[:, 2, 2]).abs()

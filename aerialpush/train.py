@@ -63,8 +63,7 @@ class ScriptedPrefill:
         self.noise_std = (noise * noisy)[:, None]  # [N, 1]
 
     def __call__(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        self.policy.reset(obs["is_first"])
-        action = self.policy.act(obs, self.env)
+        action = self.policy.act(obs)
         noise = torch.randn(action.shape, generator=self.generator) * self.noise_std
         return (action + noise).clamp(-1.0, 1.0)
 
@@ -84,7 +83,11 @@ def evaluate_agent(
     metrics = {}
     for task in eval_config.tasks:
         rows = evaluate_task(
-            task, eval_config, lambda env: AgentPolicy(agent, env, config.env), envs=envs
+            task,
+            eval_config,
+            lambda env: AgentPolicy(agent, env),
+            envs=envs,
+            depth_size=config.env.depth_size if config.env.depth else 0,
         )
         for row in rows:
             metrics[f"eval/{task}/goals_mu{row['friction']:g}"] = row["completions_mean"]
@@ -116,7 +119,7 @@ def _save(
 
 def _evaluate(logdir, config, agent, trainer, obs_space, log, envs) -> dict[str, float]:
     """Evaluate, log, and keep the policy as `snapshots/step_<env steps>.pt` (weights only), so
-    that SPEC 9's checkpoint selection (the first that completes a goal) can be made later."""
+    that the checkpoint selection of docs/spec.md section 9 (the first that completes a goal) can be made later."""
     result = evaluate_agent(agent, config, envs)
     steps = trainer.counters.env_steps
     log.write(steps, {**result, "hours": trainer.counters.seconds / 3600})

@@ -32,7 +32,9 @@ class TrainConfig:
     seq_len: int = 64  # steps per sequence
     train_every: int = 16  # env steps collected per update (replay ratio = batch seq_len / this)
     replay_capacity: int = 1_000_000  # env steps kept (oldest dropped)
-    prefill_policy: str = "random"  # "random" | "scripted" (privileged controller, SPEC 9 baseline)
+    prefill_policy: str = (
+        "random"  # "random" | "scripted" (privileged controller, docs/spec.md section 9 baseline)
+    )
     prefill_steps: int = 2_048  # env steps collected with the prefill policy before any update
     prefill_action_noise: float = 0.3  # std of Gaussian noise on scripted prefill actions
     prefill_noisy_fraction: float = 0.25  # of the envs, that get that noise (the rest: none)
@@ -93,7 +95,7 @@ def _agent(
 # Learning rates: the reference's (model 1e-4, actor/critic 3e-5) are tuned for replay ratios
 # of 512 and long runs; at the CPU default's budget of ~10^4 updates they barely move a
 # zero-initialised two-hot critic, so the small presets use 3x-10x larger rates (measured on
-# the point-mass test env; see README "Agent").
+# the point-mass test env; see docs/agent.md).
 _FAST_LR = {"model_lr": 3e-4, "actor_lr": 1e-4, "critic_lr": 3e-4}
 
 PRESETS: dict[str, TrainConfig] = {
@@ -123,7 +125,7 @@ PRESETS: dict[str, TrainConfig] = {
         env=EnvConfig(num_envs=16, depth=False),
         agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, terminations=False, **_FAST_LR),
         hours=2.0,
-        # from scratch (2,048 random steps): in the 2-hour comparison of README "Training" it
+        # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md it
         # completed goals, the same run seeded with 64,000 scripted steps did not
         eval_every=50_000,
     ),

@@ -20,8 +20,8 @@ from rich.progress import Progress
 
 from aerialpush.config import EnvConfig
 from aerialpush.env import PushEnv
-from aerialpush.kernels.shaded import render_shaded
 from aerialpush.policies import Policy
+from aerialpush.rollout import rollout
 from aerialpush.task import quat_to_matrix
 
 PURPLE = (200, 40, 160)  # BGR
@@ -142,13 +142,10 @@ def render_episode(
             episode_seconds=seconds,
         )
     )
-    agent = make_policy(env)
+    policy = make_policy(env)
     pose = look_at_pose(view.camera_position, view.look_at)
     follow = FollowCamera(view) if view.camera == "follow" else None
     project = Projector(pose, view.width, view.height, view.hfov_deg)
-    poses = torch.tensor(pose, dtype=env.sim.dtype).expand(1, 7).contiguous()
-    rgb = torch.zeros(view.height, view.width, 3, dtype=env.sim.dtype)
-    tan_x = math.tan(math.radians(view.hfov_deg) / 2)
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
     writer = cv2.VideoWriter(
         str(tmp),
@@ -159,26 +156,24 @@ def render_episode(
     if not writer.isOpened():
         raise ValueError(f"cannot write a video to {out}")
     obj_trail, veh_trail = [], []
-    obs = env.reset()
-    total_reward = 0.0
     steps = env.config.episode_steps
     try:
         with Progress(transient=True, disable=not show_progress) as progress:
             bar = progress.add_task("rendering", total=steps)
-            for k in range(steps):
-                agent.reset(obs["is_first"])
-                obs = env.step(agent.act(obs, env))
-                total_reward += float(obs["reward"][0])
-                raw = env.sim.raw_state()[0].double().numpy()
-                obj_trail.append(raw[1, 0:3])
-                veh_trail.append(raw[0, 0:3])
+
+            def draw(k: int, obs: dict[str, torch.Tensor]) -> bool:
+                nonlocal pose, project
+                vehicle_pos = obs["priv/vehicle_pos"][0].double().numpy()
+                object_pos = obs["priv/object_pos"][0].double().numpy()
+                obj_trail.append(object_pos)
+                veh_trail.append(vehicle_pos)
                 if follow is not None:
-                    pose = follow.pose(raw[0, 0:3], raw[1, 0:3])
+                    pose = follow.pose(vehicle_pos, object_pos)
                     project = Projector(pose, view.width, view.height, view.hfov_deg)
-                    poses = torch.tensor(pose, dtype=env.sim.dtype).expand(1, 7).contiguous()
-                render_shaded(env.sim.world, rgb, poses, 0, tan_x)
+                rgb = env.sim.render_rgb(pose, (view.height, view.width), view.hfov_deg)
                 frame = np.ascontiguousarray((rgb.numpy()[..., ::-1] * 255).astype(np.uint8))
-                _draw_goal(frame, project, env, obj_z=float(raw[1, 2]))
+                goal_xy = obs["priv/goal_xy"][0].double().numpy()
+                _draw_goal(frame, project, env, goal_xy, obj_z=float(object_pos[2]))
                 for trail, colour in ((obj_trail, PURPLE), (veh_trail, BLUE)):
                     pts = project(np.array(trail))
                     if len(pts) > 1:
@@ -200,8 +195,9 @@ def render_episode(
                 )
                 writer.write(frame)
                 progress.advance(bar)
-                if bool(obs["is_last"][0]):
-                    break
+                return bool(obs["is_last"][0])
+
+            result = rollout(env, policy, steps, draw)
         writer.release()
         os.replace(tmp, out)
     except BaseException:
@@ -210,13 +206,14 @@ def render_episode(
         raise
     return {
         "frames": len(obj_trail),
-        "goals": int(obs["log/goals_completed"][0]),
-        "return": total_reward,
+        "goals": int(result.goals[0]),
+        "return": float(result.returns[0]),
     }
 
 
-def _draw_goal(frame: np.ndarray, project: Projector, env: PushEnv, obj_z: float) -> None:
-    goal = env.goal_xy[0].double().numpy()
+def _draw_goal(
+    frame: np.ndarray, project: Projector, env: PushEnv, goal: np.ndarray, obj_z: float
+) -> None:
     radius = env.config.completion_radius
     ring = [
         (

@@ -15,7 +15,8 @@ from pathlib import Path
 import torch
 
 import aerialpush as ap
-from aerialpush.scripted import ScriptedPusher
+from aerialpush.policies import ScriptedPolicy
+from aerialpush.rollout import rollout
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -36,16 +37,8 @@ def episode_goals(
             sim=ap.SimConfig(cpu_threads=threads),
         )
     )
-    policy = ScriptedPusher.for_env(env)
-    obs = env.reset()
-    goals = torch.zeros(len(mu))
-    done = torch.zeros(len(mu), dtype=torch.bool)
-    for _ in range(env.config.episode_steps):
-        policy.reset(obs["is_first"])
-        obs = env.step(policy.act(env.sim.raw_state(), env.goal_xy))
-        goals = torch.where(done, goals, obs["log/goals_completed"])
-        done |= obs["is_last"]
-    return goals.view(len(frictions), envs)
+    result = rollout(env, ScriptedPolicy(env), env.config.episode_steps)
+    return result.goals.double().view(len(frictions), envs)
 
 
 def main() -> None:

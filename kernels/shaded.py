@@ -67,12 +67,12 @@ def render_shaded(
     height = out.shape[0]
     width = out.shape[1]
     for _ in range(1):
-        world._cache_camera(env, poses, 0)
+        world.cache_camera(env, poses, 0)
     light = vec3(LIGHT).normalized()
-    pixel_size = world._pixel_size(height, width, tan_x)
+    pixel_size = world.pixel_size(height, width, tan_x)
     for iy, ix in ti.ndrange(height, width):
-        ray = world._pixel_ray(iy, ix, pixel_size)
-        t, hit = world._cast(env, ray, 1)
+        ray = world.pixel_ray(iy, ix, pixel_size)
+        t, hit = world.cast(env, ray, 1)
         p = world.camera_origin[env] + t * (world.camera_rot[env] @ ray)
         normal = vec3(0.0, 0.0, 1.0)
         colour = vec3(0.75, 0.78, 0.82)  # walls

@@ -17,6 +17,8 @@ from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3
 from .params import WorldParams
 
 STATE_WIDTH = 13  # position 3, quaternion (w, x, y, z) 4, velocity 3, angular velocity 3 (all in W)
+# the packed per-body state [.., 13]: name -> (first, end) column (the one definition of the layout)
+STATE_FIELDS = {"pos": (0, 3), "quat": (3, 7), "vel": (7, 10), "omega": (10, 13)}
 
 # contact flags, OR-ed over the substeps of one `advance` call
 TOUCH_VEHICLE_OBJECT = 0
@@ -374,8 +376,8 @@ class World:
         return self.pos[i_b, VEHICLE] + rot_v @ ti.Vector(self.p.camera_position), rot_v @ pitch
 
     @ti.func
-    def _cast(self, i_b, ray_camera: vec3, include_vehicle):
-        """First surface of env i_b along a ray from the cached camera (see `_cache_camera`) with
+    def cast(self, i_b, ray_camera: vec3, include_vehicle):
+        """First surface of env i_b along a ray from the cached camera (see `cache_camera`) with
         direction ray_camera in the camera frame (optical axis component 1): (t, hit). The hit is
         at camera_origin + t * camera_rot @ ray_camera, so t is its z-depth (m); hit is a HIT_*
         code. The vehicle's own shapes are tested only if include_vehicle."""
@@ -413,21 +415,21 @@ class World:
         return t, hit
 
     @ti.func
-    def _pixel_ray(self, iy, ix, pixel_size) -> vec3:
+    def pixel_ray(self, iy, ix, pixel_size) -> vec3:
         """Direction of pixel (iy, ix) in the camera frame (x optical axis, y left, z up), scaled to
-        unit length along the axis; pixel_size = _pixel_size(...)."""
+        unit length along the axis; pixel_size = pixel_size(...)."""
         step_x, step_y, tan_x, tan_y = pixel_size[0], pixel_size[1], pixel_size[2], pixel_size[3]
         return vec3(1.0, tan_x - (ix + 0.5) * step_x, tan_y - (iy + 0.5) * step_y)
 
     @ti.func
-    def _pixel_size(self, height, width, tan_x) -> vec4:
+    def pixel_size(self, height, width, tan_x) -> vec4:
         """(pixel width, pixel height, tan of half the horizontal and vertical field of view) on
         the image plane at unit depth, for square pixels and tan(hfov / 2) = tan_x."""
         tan_y = tan_x * height / width
         return vec4(2.0 * tan_x / width, 2.0 * tan_y / height, tan_x, tan_y)
 
     @ti.func
-    def _cache_camera(self, i_b, poses: ti.template(), use_vehicle_camera):
+    def cache_camera(self, i_b, poses: ti.template(), use_vehicle_camera):
         """Per env, once per image (not per pixel): rotations, capsule ends, camera pose, culling."""
         for k in ti.static(range(2)):
             self.rot[i_b, k] = quat_to_mat(self.quat[i_b, k])
@@ -466,8 +468,8 @@ class World:
         cam_rot = mat3([cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp])
         cam_pos = ti.Vector(self.p.camera_position)
         for iy, ix in ti.ndrange(height, width):
-            pixel_size = self._pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
-            direction = cam_rot @ self._pixel_ray(iy, ix, pixel_size)
+            pixel_size = self.pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
+            direction = cam_rot @ self.pixel_ray(iy, ix, pixel_size)
             t = raycast.NO_HIT
             for c in range(self.num_capsules):
                 cap_a = self.capsule_a[c]
@@ -495,14 +497,14 @@ class World:
         height = out.shape[1]
         width = out.shape[2]
         for i_b in range(self.num_envs):
-            self._cache_camera(i_b, poses, use_vehicle_camera)
-        pixel_size = self._pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
+            self.cache_camera(i_b, poses, use_vehicle_camera)
+        pixel_size = self.pixel_size(height, width, ti.tan(0.5 * self.p.camera_hfov))
         inv_far = 1.0 / self.p.camera_far
         # rows in parallel, pixels of a row in sequence: a flat (env, row, column) range would
         # divide by the runtime image size at every pixel, which costs more than the ray
         for i_b, iy in ti.ndrange(self.num_envs, height):
             for ix in range(width):
-                z, _ = self._cast(i_b, self._pixel_ray(iy, ix, pixel_size), 1 - use_vehicle_camera)
+                z, _ = self.cast(i_b, self.pixel_ray(iy, ix, pixel_size), 1 - use_vehicle_camera)
                 if use_vehicle_camera != 0:
                     z = ti.min(z, self_view[iy, ix])
                 value = ti.min(z * inv_far, 1.0)

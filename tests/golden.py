@@ -48,9 +48,8 @@ def env_goldens() -> dict[str, torch.Tensor]:
         policy = ScriptedPolicy(env)
         rewards, depths = [], []
         for t in range(ENV_STEPS):
-            policy.reset(obs["is_first"])
             noise = 0.2 * torch.randn(env.num_envs, 4, generator=g)
-            obs = env.step((policy.act(obs, env) + noise).clamp(-1.0, 1.0))
+            obs = env.step((policy.act(obs) + noise).clamp(-1.0, 1.0))
             rewards.append(obs["reward"].clone())
             if t % 50 == 49:
                 depths.append(obs["depth"].clone())

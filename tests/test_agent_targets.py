@@ -46,7 +46,7 @@ def test_raw_two_hot_decodes_a_mixture_to_its_mean(values, probs, symlog_decode)
     raw = SymexpTwoHot()
     assert raw.mean(_mixture_logits(raw, values, probs)).item() == pytest.approx(mean, rel=1e-5)
     # the contrast: the symlog-space head decodes symexp(E[symlog y]), far from the mean
-    # (the bias documented in TwoHot; README and audit section 3.2)
+    # (the bias documented in TwoHot and in docs/agent.md)
     symlog_head = TwoHot()
     got = symlog_head.mean(_mixture_logits(symlog_head, values, probs)).item()
     assert got == pytest.approx(symlog_decode, abs=0.05)

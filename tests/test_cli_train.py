@@ -165,7 +165,7 @@ def test_first_goal_selection_screens_snapshots_in_order(run_dir, tmp_path, monk
         shutil.copy(source, folder / f"step_{steps:09d}.pt")
     goals_by_call = iter([0, 3, 5])
 
-    def fake_evaluate(config, make_policy, show_progress):
+    def fake_evaluate(config, make_policy, show_progress, depth_size):
         return {"results": [{"completions": [next(goals_by_call), 0]}]}
 
     monkeypatch.setattr(selection, "evaluate", fake_evaluate)

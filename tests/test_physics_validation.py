@@ -1,4 +1,4 @@
-"""SPEC section 10: the physics invariants with analytic answers, at the default substep."""
+"""docs/spec.md section 10: the physics invariants with analytic answers, at the default substep."""
 
 import math
 

@@ -3,7 +3,9 @@
 import torch
 
 import aerialpush as ap
-from aerialpush.scripted import PUSH, ScriptedPusher
+from aerialpush.policies import ScriptedPolicy
+from aerialpush.rollout import rollout
+from aerialpush.scripted import PUSH
 
 
 def _run(task: str, friction: float, seconds: float, num_envs: int = 2):
@@ -12,24 +14,25 @@ def _run(task: str, friction: float, seconds: float, num_envs: int = 2):
             num_envs=num_envs, task=task, friction=friction, depth=False, eval_mode=True, seed=7
         )
     )
-    policy = ScriptedPusher.for_env(env)
-    obs = env.reset()
+    policy = ScriptedPolicy(env)
     goals = torch.zeros(num_envs)
     pushed = torch.zeros(num_envs, dtype=torch.bool)
-    for _ in range(round(seconds / env.config.control_dt)):
-        policy.reset(obs["is_first"])
-        action = policy.act(env.sim.raw_state(), env.goal_xy)
-        assert action.shape == (num_envs, 4) and action.abs().max() <= 1.0
-        obs = env.step(action)
+
+    def check(k, obs):
+        nonlocal goals, pushed
+        assert obs["state"].shape == (num_envs, 16)
         goals += (obs["log/reward_completion"] > 0).float()
-        pushed |= policy.phase == PUSH
+        pushed |= policy.pusher.phase == PUSH
+
+    result = rollout(env, policy, round(seconds / env.config.control_dt), check)
+    assert torch.equal(result.goals.float(), goals)  # one episode: the env's own count agrees
     return goals, pushed
 
 
 def test_scripted_pusher_completes_alternating_goals():
     goals, pushed = _run("alternating", 0.2, 40.0)
     assert pushed.all()
-    assert (goals >= 3).all(), goals  # measured: 10 per 100 s at mu 0.2 (README)
+    assert (goals >= 3).all(), goals  # measured: 10 per 100 s at mu 0.2 (docs/agent.md)
 
 
 def test_scripted_pusher_reaches_a_random_goal():

@@ -32,7 +32,7 @@ class WorldModelConfig:
     # False: the continue head learns 1 everywhere, so an episode's end by termination is treated
     # like a time limit (the value of a crash state is its own running cost, not zero). With a
     # task whose per-step rewards are negative until it pushes, true terminations make "end the
-    # episode" the best early policy; see README "The agent".
+    # episode" the best early policy; see docs/agent.md.
     learn_terminations: bool = True
     # reward head's two-hot: "symlog" (bins evenly spaced in symlog space, decoded as
     # symexp(E[symlog r]): the 2023 reference) | "raw" (symexp-spaced bins in raw space, decoded
