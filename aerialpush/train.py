@@ -8,8 +8,6 @@ events, `latest.pt` (agent + optimisers + counters), `replay.pt` (the replay, fo
 
 from __future__ import annotations
 
-import io
-import json
 import math
 import signal
 import time
@@ -20,28 +18,19 @@ import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from aerialpush.agent.dreamer import Dreamer
-from aerialpush.agent.replay import SequenceReplay
-from aerialpush.atomic_io import write_atomic, write_json_atomic
-from aerialpush.checkpoint import LATEST, load_checkpoint, save_checkpoint, space_to_json
+from aerialpush.atomic_io import write_json_atomic
+from aerialpush.checkpoint import LATEST, load_checkpoint
 from aerialpush.config_io import from_dict, to_dict
 from aerialpush.env import PushEnv
 from aerialpush.evaluate import EvalConfig, evaluate_task
 from aerialpush.policies import AgentPolicy, ScriptedPolicy
 from aerialpush.run_log import RunLog
+from aerialpush.schedule import Clock, Every
 from aerialpush.snapshot_selection import SNAPSHOTS
 from aerialpush.task import END_CAUSES
 from aerialpush.train_config import TrainConfig
-from aerialpush.trainer import Counters, Trainer
-
-REPLAY = "replay.pt"
-
-
-def replay_spec(obs_space: dict) -> dict:
-    """What replay stores per step: images as float16 (half the memory, 1e-3 resolution)."""
-    return {
-        k: (shape, torch.float16 if len(shape) == 3 else dtype)
-        for k, (shape, dtype) in obs_space.items()
-    }
+from aerialpush.trainer import Trainer
+from aerialpush.training_run import TrainingRun, build_run
 
 
 class ScriptedPrefill:
@@ -95,42 +84,117 @@ def evaluate_agent(
     return metrics
 
 
-def _save(
-    path: Path, config: TrainConfig, agent: Dreamer, trainer: Trainer, obs_space, full: bool = True
-) -> None:
-    """A checkpoint at `path`; `full` adds the optimisers and writes the replay beside it."""
-    state = agent.state_dict()
-    if full:
-        replay = trainer.replay
-        buffer = io.BytesIO()
-        torch.save({"data": replay.data, "cursor": replay.cursor, "count": replay.count}, buffer)
-        write_atomic(path.parent / REPLAY, buffer.getvalue())
-    else:
-        state = {k: v for k, v in state.items() if not k.endswith("_opt")}
-    save_checkpoint(
-        path,
-        config=to_dict(config),
-        agent=state,
-        counters=asdict(trainer.counters),
-        obs_space=space_to_json(obs_space),
-        action_dim=agent.action_dim,
-    )
-
-
-def _evaluate(logdir, config, agent, trainer, obs_space, log, envs) -> dict[str, float]:
-    """Evaluate, log, and keep the policy as `snapshots/step_<env steps>.pt` (weights only), so
-    that the checkpoint selection of docs/spec.md section 9 (the first that completes a goal) can be made later."""
-    result = evaluate_agent(agent, config, envs)
-    steps = trainer.counters.env_steps
-    log.write(steps, {**result, "hours": trainer.counters.seconds / 3600})
-    (logdir / SNAPSHOTS).mkdir(exist_ok=True)
-    _save(logdir / SNAPSHOTS / f"step_{steps:09d}.pt", config, agent, trainer, obs_space, False)
-    return result
-
-
 def load_run_config(logdir: Path) -> TrainConfig:
     """The TrainConfig saved in a run directory's latest checkpoint."""
     return from_dict(TrainConfig, load_checkpoint(Path(logdir) / LATEST)["config"])
+
+
+class StopRequest:
+    """Ctrl-C (SIGINT) while installed sets `requested`; the loop finishes its update and stops."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def __enter__(self) -> StopRequest:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        signal.signal(signal.SIGINT, self._previous)
+
+    def _handle(self, signum, frame) -> None:
+        self.requested = True
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+class Monitor:
+    """What happens between env steps of a run: the progress bar, metric records every
+    `log_every` seconds, evaluations (and policy snapshots) every `eval_every` env steps, and
+    checkpoints every `checkpoint_every` seconds."""
+
+    COLUMNS = (
+        TextColumn("[bold]train"),
+        BarColumn(),
+        TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"),
+    )
+
+    def __init__(self, run: TrainingRun, logdir: Path, log: RunLog, progress: Progress):
+        config = run.config
+        self.run, self.logdir, self.log, self.progress = run, logdir, log, progress
+        self.bar = progress.add_task(
+            "train", total=config.steps, info="", completed=run.counters.env_steps
+        )
+        self.should_log = Clock(config.log_every)
+        self.should_save = Clock(config.checkpoint_every)
+        self.should_eval = Every(config.eval_every, start=run.counters.env_steps)
+        self.updates_at_log, self.time_at_log = run.counters.updates, time.monotonic()
+        self.episodes: list[dict[str, float]] = []
+        self.eval_envs: dict = {}  # built at the first evaluation, reused by the later ones
+        self.last_eval: dict[str, float] = {}
+        self.evaluated_at: int | None = None
+
+    def __call__(self, trainer: Trainer) -> None:
+        counters = trainer.counters
+        self.episodes.extend(trainer.stats.pop())
+        self.progress.update(self.bar, completed=counters.env_steps)
+        if self.should_log():
+            self.write_metrics(trainer)
+        if self.should_eval(counters.env_steps):
+            self.evaluate()
+        if self.should_save():
+            self.run.save(self.logdir / LATEST)
+
+    def write_metrics(self, trainer: Trainer) -> None:
+        now, counters = time.monotonic(), trainer.counters
+        rate = (counters.updates - self.updates_at_log) / max(now - self.time_at_log, 1e-9)
+        metrics = {**trainer.pop_metrics(), **_episode_metrics(self.episodes, "train")}
+        metrics.update(
+            {"updates": counters.updates, "updates_per_s": rate, "hours": counters.seconds / 3600}
+        )
+        self.log.write(counters.env_steps, metrics)
+        info = f"{rate:.1f} upd/s"
+        if "train/return" in metrics:
+            info += f" | return {metrics['train/return']:.0f}"
+            if "train/goals" in metrics:
+                info += f" | goals {metrics['train/goals']:.2f}"
+        if "wm/loss" in metrics:
+            info += f" | wm {metrics['wm/loss']:.2f}"
+        self.progress.update(self.bar, info=info)
+        self.episodes.clear()
+        self.updates_at_log, self.time_at_log = counters.updates, now
+
+    def evaluate(self) -> None:
+        """Evaluate, log, and keep the policy as `snapshots/step_<env steps>.pt` (weights
+        only), for the checkpoint selection of docs/spec.md section 9."""
+        run = self.run
+        self.last_eval = evaluate_agent(run.agent, run.config, self.eval_envs)
+        steps = run.counters.env_steps
+        self.log.write(steps, {**self.last_eval, "hours": run.counters.seconds / 3600})
+        (self.logdir / SNAPSHOTS).mkdir(exist_ok=True)
+        run.save(self.logdir / SNAPSHOTS / f"step_{steps:09d}.pt", full=False)
+        self.evaluated_at = steps
+
+
+def prefill(run: TrainingRun, log: RunLog, echo) -> None:
+    """Seed the replay with `config.prefill_steps` env steps of the prefill policy."""
+    config, env, generator = run.config, run.env, run.generator
+    if config.prefill_policy == "scripted":
+        source = ScriptedPrefill(
+            env, config.prefill_action_noise, config.prefill_noisy_fraction, generator
+        )
+    else:
+
+        def source(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+            return torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1
+
+    echo(f"prefill: {config.prefill_steps} env steps with the {config.prefill_policy} policy")
+    run.trainer.prefill(config.prefill_steps, source)
+    log.write(run.counters.env_steps, _episode_metrics(run.trainer.stats.pop(), "prefill"))
 
 
 def train(
@@ -144,140 +208,32 @@ def train(
     evaluation. With resume, continues from logdir's latest checkpoint (and replay)."""
     logdir = Path(logdir)
     logdir.mkdir(parents=True, exist_ok=True)
-    payload = None
+    run = build_run(config)
     if resume:
-        payload = load_checkpoint(logdir / LATEST)
-    torch.manual_seed(config.seed)
-    if config.torch_threads > 0:
-        torch.set_num_threads(config.torch_threads)
-    env_config = config.env.replace(seed=config.seed)
-    env = PushEnv(env_config)
-    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, config.device)
-    replay = SequenceReplay(
-        replay_spec(env.obs_space),
-        env.action_dim,
-        env.num_envs,
-        capacity=config.replay_capacity // env.num_envs,
-    )
-    generator = torch.Generator().manual_seed(config.seed)
-    trainer = Trainer(
-        env, agent, replay, config.batch, config.seq_len, config.train_every, generator
-    )
-    if payload is not None:
-        agent.load_state_dict(payload["agent"])
-        trainer.counters = Counters(**payload["counters"])
-        if (logdir / REPLAY).is_file():
-            saved = torch.load(logdir / REPLAY, weights_only=True)
-            replay.data, replay.cursor, replay.count = (
-                saved["data"],
-                saved["cursor"],
-                saved["count"],
-            )
-        echo(
-            f"resumed at {trainer.counters.env_steps} env steps, {trainer.counters.updates} updates"
-        )
+        run.resume(logdir)
+        echo(f"resumed at {run.counters.env_steps} env steps, {run.counters.updates} updates")
     write_json_atomic(logdir / "config.json", to_dict(config))
     log = RunLog(logdir)
+    if run.counters.env_steps < config.prefill_steps:
+        prefill(run, log, echo)
 
-    if trainer.counters.env_steps < config.prefill_steps:
-        if config.prefill_policy == "scripted":
-            source = ScriptedPrefill(
-                env, config.prefill_action_noise, config.prefill_noisy_fraction, generator
-            )
-        else:
-
-            def source(obs: dict[str, torch.Tensor]) -> torch.Tensor:
-                return torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1
-
-        echo(f"prefill: {config.prefill_steps} env steps with the {config.prefill_policy} policy")
-        trainer.prefill(config.prefill_steps, source)
-        prefill_episodes = trainer.stats.pop()
-        log.write(trainer.counters.env_steps, _episode_metrics(prefill_episodes, "prefill"))
-
-    stop_requested = False
-
-    def request_stop(signum, frame):
-        nonlocal stop_requested
-        stop_requested = True
-
-    previous_handler = signal.signal(signal.SIGINT, request_stop)
-    start = time.monotonic()
-    deadline = (
-        start + config.hours * 3600.0 - trainer.counters.seconds if config.hours else math.inf
-    )
-    clock = {"log": start, "checkpoint": start, "updates": trainer.counters.updates}
-    next_eval = [
-        (trainer.counters.env_steps // config.eval_every + 1) * config.eval_every
-        if config.eval_every
-        else math.inf
-    ]
-    last_eval: dict[str, float] = {}
-    eval_envs: dict = {}  # built at the first evaluation, reused by the later ones
-    episodes: list[dict[str, float]] = []
-    columns = (
-        TextColumn("[bold]train"),
-        BarColumn(),
-        TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[info]}"),
-    )
-    with Progress(*columns, disable=not show_progress) as progress:
-        bar = progress.add_task(
-            "train", total=config.steps, info="", completed=trainer.counters.env_steps
-        )
-
-        def on_tick(t: Trainer) -> None:
-            nonlocal last_eval
-            now = time.monotonic()
-            episodes.extend(t.stats.pop())
-            progress.update(bar, completed=t.counters.env_steps)
-            if now - clock["log"] >= config.log_every:
-                rate = (t.counters.updates - clock["updates"]) / (now - clock["log"])
-                metrics = {**t.pop_metrics(), **_episode_metrics(episodes, "train")}
-                metrics.update(
-                    {
-                        "updates": t.counters.updates,
-                        "updates_per_s": rate,
-                        "hours": t.counters.seconds / 3600.0,
-                    }
-                )
-                log.write(t.counters.env_steps, metrics)
-                info = f"{rate:.1f} upd/s"
-                if "train/return" in metrics:
-                    info += f" | return {metrics['train/return']:.0f}"
-                    if "train/goals" in metrics:
-                        info += f" | goals {metrics['train/goals']:.2f}"
-                if "wm/loss" in metrics:
-                    info += f" | wm {metrics['wm/loss']:.2f}"
-                progress.update(bar, info=info)
-                episodes.clear()
-                clock.update(log=now, updates=t.counters.updates)
-            if t.counters.env_steps >= next_eval[0]:
-                next_eval[0] += config.eval_every
-                last_eval = _evaluate(logdir, config, agent, t, env.obs_space, log, eval_envs)
-                clock["eval_at"] = t.counters.env_steps
-            if now - clock["checkpoint"] >= config.checkpoint_every:
-                _save(logdir / LATEST, config, agent, t, env.obs_space)
-                clock["checkpoint"] = now
-
+    budget = config.hours * 3600.0 - run.counters.seconds if config.hours else math.inf
+    deadline = time.monotonic() + budget
+    with StopRequest() as stop, Progress(*Monitor.COLUMNS, disable=not show_progress) as progress:
+        monitor = Monitor(run, logdir, log, progress)
         try:
-            trainer.run(config.steps, deadline, on_tick, lambda: stop_requested)
+            run.trainer.run(config.steps, deadline, monitor, stop)
         finally:
-            signal.signal(signal.SIGINT, previous_handler)
-            _save(logdir / LATEST, config, agent, trainer, env.obs_space)
-    if (
-        not stop_requested
-        and config.eval_every
-        and clock.get("eval_at") != trainer.counters.env_steps
-    ):
-        last_eval = _evaluate(logdir, config, agent, trainer, env.obs_space, log, eval_envs)
+            run.save(logdir / LATEST)
+    if not stop.requested and config.eval_every and monitor.evaluated_at != run.counters.env_steps:
+        monitor.evaluate()
     log.close()
     summary = {
-        "counters": asdict(trainer.counters),
-        "eval": last_eval,
-        "interrupted": stop_requested,
+        "counters": asdict(run.counters),
+        "eval": monitor.last_eval,
+        "interrupted": stop.requested,
     }
-    (logdir / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json_atomic(logdir / "summary.json", summary)
     return summary
 
 

@@ -9,11 +9,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from aerialpush.agent.behavior import BehaviorConfig
 from aerialpush.agent.dreamer import DreamerConfig
-from aerialpush.agent.rssm import RSSMConfig
-from aerialpush.agent.world_model import WorldModelConfig
 from aerialpush.config import EnvConfig
+from aerialpush.config_io import apply_overrides
 
 PREFILL_POLICIES = ("random", "scripted")
 
@@ -68,27 +66,17 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
 
-def _agent(
-    deter,
-    hidden,
-    groups,
-    classes,
-    units,
-    cnn_depth,
-    horizon,
-    starts,
-    terminations=True,
-    **rest,
-) -> DreamerConfig:
-    return DreamerConfig(
-        world_model=WorldModelConfig(
-            rssm=RSSMConfig(deter=deter, hidden=hidden, groups=groups, classes=classes),
-            units=units,
-            cnn_depth=cnn_depth,
-            learn_terminations=terminations,
-        ),
-        behavior=BehaviorConfig(units=units, horizon=horizon, imagine_starts=starts),
-        **rest,
+def model_size_block(deter: int, hidden: int, groups: int, classes: int, units: int, cnn: int):
+    """The override block of a model size: RSSM (deter, hidden, latents groups x classes), MLP
+    units of every head and of the actor-critic, and the CNN's first-layer channels."""
+    return (
+        f"agent.world_model.rssm.deter={deter}",
+        f"agent.world_model.rssm.hidden={hidden}",
+        f"agent.world_model.rssm.groups={groups}",
+        f"agent.world_model.rssm.classes={classes}",
+        f"agent.world_model.units={units}",
+        f"agent.world_model.cnn_depth={cnn}",
+        f"agent.behavior.units={units}",
     )
 
 
@@ -96,53 +84,69 @@ def _agent(
 # of 512 and long runs; at the CPU default's budget of ~10^4 updates they barely move a
 # zero-initialised two-hot critic, so the small presets use 3x-10x larger rates (measured on
 # the point-mass test env; see docs/agent.md).
-_FAST_LR = {"model_lr": 3e-4, "actor_lr": 1e-4, "critic_lr": 3e-4}
+FAST_LR = ("agent.model_lr=3e-4", "agent.actor_lr=1e-4", "agent.critic_lr=3e-4")
 
-PRESETS: dict[str, TrainConfig] = {
+# Presets are named blocks of `--set` overrides on the TrainConfig defaults, applied in order
+# (a preset reads as its list; `aerialpush train --set ...` appends to it).
+PRESET_BLOCKS: dict[str, tuple[str, ...]] = {
     # seconds: every test and smoke run
-    "debug": TrainConfig(
-        preset="debug",
-        env=EnvConfig(num_envs=4, depth=False, depth_size=16),
-        agent=_agent(32, 32, 4, 4, 32, 8, 5, 0, **_FAST_LR),
-        steps=400,
-        batch=4,
-        seq_len=8,
-        train_every=16,
-        replay_capacity=4_000,
-        prefill_steps=64,
-        log_every=1.0,
-        eval_every=0,
-        eval_envs=1,
-        eval_seconds=2.0,
-        eval_frictions=(0.4,),
-        checkpoint_every=60.0,
+    "debug": (
+        "env.num_envs=4",
+        "env.depth=false",
+        "env.depth_size=16",
+        *model_size_block(32, 32, 4, 4, 32, 8),
+        "agent.behavior.horizon=5",
+        *FAST_LR,
+        "steps=400",
+        "batch=4",
+        "seq_len=8",
+        "train_every=16",
+        "replay_capacity=4000",
+        "prefill_steps=64",
+        "log_every=1.0",
+        "eval_every=0",
+        "eval_envs=1",
+        "eval_seconds=2.0",
+        "eval_frictions=[0.4]",
+        "checkpoint_every=60.0",
     ),
     # the CPU default: state only, a size-1m-class model, imagination from the last 16
     # states of each sequence (4x cheaper than from all 64), terminations treated like time
     # limits (with them, the first 15 minutes of training converged on crashing at once)
-    "cpu": TrainConfig(
-        preset="cpu",
-        env=EnvConfig(num_envs=16, depth=False),
-        agent=_agent(256, 128, 32, 4, 128, 16, 15, 16, terminations=False, **_FAST_LR),
-        hours=2.0,
-        # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md it
-        # completed goals, the same run seeded with 64,000 scripted steps did not
-        eval_every=50_000,
+    "cpu": (
+        "env.num_envs=16",
+        "env.depth=false",
+        *model_size_block(256, 128, 32, 4, 128, 16),
+        "agent.behavior.horizon=15",
+        "agent.behavior.imagine_starts=16",
+        "agent.world_model.learn_terminations=false",
+        *FAST_LR,
+        "hours=2.0",
+        # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md
+        # it completed goals, the same run seeded with 64,000 scripted steps did not
+        "eval_every=50000",
     ),
     # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model, bfloat16
     # compute as the reference
-    "paper": TrainConfig(
-        preset="paper",
-        env=EnvConfig(num_envs=32, depth=True, depth_size=64),
-        agent=_agent(2048, 256, 32, 16, 256, 32, 15, 0, precision="bf16"),
-        device="cuda",
-        train_every=32,
-        replay_capacity=2_000_000,
-        prefill_steps=32_000,
-        eval_every=200_000,
-        eval_envs=10,
-        eval_frictions=(0.2, 0.3, 0.4, 0.5, 0.6),
+    "paper": (
+        "env.num_envs=32",
+        "env.depth=true",
+        "env.depth_size=64",
+        *model_size_block(2048, 256, 32, 16, 256, 32),
+        "agent.behavior.horizon=15",
+        "agent.precision=bf16",
+        "device=cuda",
+        "train_every=32",
+        "replay_capacity=2000000",
+        "prefill_steps=32000",
+        "eval_every=200000",
+        "eval_envs=10",
+        "eval_frictions=[0.2, 0.3, 0.4, 0.5, 0.6]",
     ),
+}
+
+PRESETS: dict[str, TrainConfig] = {
+    name: apply_overrides(TrainConfig(preset=name), block) for name, block in PRESET_BLOCKS.items()
 }
 
 

@@ -23,16 +23,14 @@ import sys
 import time
 from pathlib import Path
 
+from aerialpush.train_config import model_size_block
+
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
 SIZE1M = [
-    "agent.world_model.rssm.deter=512",
-    "agent.world_model.rssm.hidden=64",
-    "agent.world_model.rssm.classes=4",
-    "agent.world_model.units=64",
-    "agent.world_model.cnn_depth=4",  # the reference's size1m: CNN depth 4
-    "agent.behavior.units=64",
+    # the reference's size1m: deter 512, hidden 64, 32 x 4 latents, units 64, CNN depth 4
+    *model_size_block(512, 64, 32, 4, 64, 4),
     "agent.behavior.imagine_starts=0",
     "env.num_envs=16",
     "train_every=16",
@@ -41,6 +39,15 @@ DYNAMICS = "agent.behavior.actor_grad=dynamics"
 REINFORCE = "agent.behavior.actor_grad=reinforce"
 BF16 = "agent.precision=bf16"
 STARTS_256 = "agent.behavior.imagine_starts=16"
+OPTIONS = [
+    "agent.world_model.two_hot_space=raw",
+    "agent.behavior.two_hot_space=raw",
+    "agent.behavior.replay_value_scale=0.3",
+    "agent.world_model.vector_scale=running",
+    "env.num_envs=64",
+    "train_every=64",
+]
+TRAP_FIX = ["agent.world_model.reward_offset=9", "agent.world_model.learn_terminations=true"]
 CASES: dict[str, tuple[str, list[str]]] = {
     "debug": ("debug", []),
     "cpu": ("cpu", []),
@@ -58,6 +65,11 @@ CASES: dict[str, tuple[str, list[str]]] = {
         "cpu",
         [*SIZE1M, "env.depth=true", REINFORCE, BF16, "agent.world_model.cnn_depth=16"],
     ),
+    # the agent options of docs/experiments.md's screening: raw-space two-hot, replay value
+    # loss, running vector scale, 64 envs with one update per vector step; with the alive
+    # offset and learned terminations ("cpu-options") or without ("cpu-options-notrap")
+    "cpu-options-notrap": ("cpu", OPTIONS),
+    "cpu-options": ("cpu", [*OPTIONS, *TRAP_FIX]),
     # and imagination from 256 of the 1024 replayed states (the last 16 of each sequence)
     "size1m-state-reinforce-bf16-256starts": ("cpu", [*SIZE1M, REINFORCE, BF16, STARTS_256]),
     "size1m-depth-reinforce-bf16-256starts": (
@@ -70,22 +82,16 @@ CASES: dict[str, tuple[str, list[str]]] = {
 def measure(case: str, updates: int, device: str) -> dict:
     import torch
 
-    import aerialpush as ap
-    from aerialpush.agent.dreamer import Dreamer
-    from aerialpush.agent.replay import SequenceReplay
     from aerialpush.config_io import apply_overrides
-    from aerialpush.train import replay_spec
     from aerialpush.train_config import preset
-    from aerialpush.trainer import Trainer
+    from aerialpush.training_run import build_run
 
     preset_name, overrides = CASES[case]
     config = apply_overrides(preset(preset_name).replace(device=device), overrides)
-    env = ap.PushEnv(config.env)
-    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, device)
-    replay = SequenceReplay(
-        replay_spec(env.obs_space), env.action_dim, env.num_envs, 4 * config.seq_len
-    )
-    trainer = Trainer(env, agent, replay, config.batch, config.seq_len, config.train_every)
+    # a small replay: the timing needs only a few sequences per env
+    config = config.replace(replay_capacity=4 * config.seq_len * config.env.num_envs)
+    run = build_run(config)
+    env, agent, replay, trainer = run.env, run.agent, run.replay, run.trainer
     trainer.prefill(
         env.num_envs * config.seq_len * 2, lambda obs: torch.rand(env.num_envs, 4) * 2 - 1
     )
@@ -102,7 +108,7 @@ def measure(case: str, updates: int, device: str) -> dict:
         posts, _ = agent.update_world_model(batch)
         sync()
         mid = time.perf_counter()
-        agent.update_behavior(posts)
+        agent.update_behavior(*agent.behavior_inputs(batch, posts))
         sync()
         if k >= 2:
             wm_times.append(mid - start)

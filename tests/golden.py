@@ -67,29 +67,14 @@ def train_goldens() -> dict[str, torch.Tensor]:
     """Per-update losses of the debug preset (seed 0): prefill, then TRAIN_UPDATES updates."""
     import dataclasses
 
-    from aerialpush.agent.dreamer import Dreamer
-    from aerialpush.agent.replay import SequenceReplay
     from aerialpush.config import SimConfig
-    from aerialpush.env import PushEnv
-    from aerialpush.train import replay_spec
     from aerialpush.train_config import preset
-    from aerialpush.trainer import Trainer
+    from aerialpush.training_run import build_run
 
     config = preset("debug")
     config = dataclasses.replace(config, env=config.env.replace(sim=SimConfig(cpu_threads=1)))
-    torch.manual_seed(config.seed)
-    env = PushEnv(config.env.replace(seed=config.seed))
-    agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, config.device)
-    replay = SequenceReplay(
-        replay_spec(env.obs_space),
-        env.action_dim,
-        env.num_envs,
-        capacity=config.replay_capacity // env.num_envs,
-    )
-    generator = torch.Generator().manual_seed(config.seed)
-    trainer = Trainer(
-        env, agent, replay, config.batch, config.seq_len, config.train_every, generator
-    )
+    run = build_run(config)
+    env, agent, trainer, generator = run.env, run.agent, run.trainer, run.generator
     trainer.prefill(
         config.prefill_steps,
         lambda obs: torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1,

@@ -46,6 +46,8 @@ MODULE_LAYER = {
     "aerialpush.sweep": "run",
     "aerialpush.video": "run",
     "aerialpush.trainer": "run",
+    "aerialpush.training_run": "run",
+    "aerialpush.schedule": "run",
     "aerialpush.train": "run",
     "aerialpush.train_config": "run",
     "aerialpush.checkpoint": "run",

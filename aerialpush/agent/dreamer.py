@@ -106,19 +106,24 @@ class Dreamer:
         """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
         batch = {k: v.to(self.device) for k, v in batch.items()}
         posts, metrics = self.update_world_model(batch)
-        # what the critic learns from the real replay: rewards in the reward head's units
-        # (reward_offset included, as in the imagined rewards) and the episode flags
+        metrics.update(self.update_behavior(*self.behavior_inputs(batch, posts)))
+        return metrics
+
+    def behavior_inputs(self, batch: dict[str, torch.Tensor], posts: dict[str, torch.Tensor]):
+        """(posterior states, replay) for `update_behavior` from a batch and its posteriors.
+
+        replay: what the critic learns from the real replay, rewards in the reward head's units
+        (reward_offset included, as in the imagined rewards) and the episode flags; the
+        cold-started first burn_in steps are not imagination starts either."""
         replay = {
             "reward": self.world_model.reward_target(batch),
             **{k: batch[k] for k in ("is_terminal", "is_first", "is_last")},
         }
-        # the cold-started first burn_in steps are not imagination starts either
         burn_in = self.config.world_model.burn_in
         if burn_in:
             posts = {k: v[burn_in:] for k, v in posts.items()}
             replay = {k: v[burn_in:] for k, v in replay.items()}
-        metrics.update(self.update_behavior(posts, replay))
-        return metrics
+        return posts, replay
 
     def update_world_model(self, batch: dict[str, torch.Tensor]) -> tuple[dict, dict[str, float]]:
         """One world-model step on a batch on the agent's device; returns the posterior states

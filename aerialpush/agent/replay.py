@@ -29,6 +29,19 @@ class SequenceReplay:
         self.cursor = 0  # next write position (same for all envs: they step in lockstep)
         self.count = 0  # steps stored per env
 
+    def state_dict(self) -> dict:
+        """The stored steps and the write position (tensors and ints: `weights_only` loadable)."""
+        return {"data": self.data, "cursor": self.cursor, "count": self.count}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict` of a replay with the same layout (ValueError otherwise)."""
+        data = state["data"]
+        if set(data) != set(self.data) or any(
+            data[k].shape != self.data[k].shape or data[k].dtype != self.data[k].dtype for k in data
+        ):
+            raise ValueError("the saved replay's entries, shapes or dtypes differ from this one's")
+        self.data, self.cursor, self.count = data, int(state["cursor"]), int(state["count"])
+
     def __len__(self) -> int:
         return self.count * self.num_envs
 
