@@ -7,6 +7,19 @@ from pathlib import Path
 
 import typer
 
+from aerialpush.config import (
+    EVAL_ENVS,
+    EVAL_FRICTIONS,
+    EVAL_SECONDS,
+    EVAL_SEED,
+    FRICTION_MAX,
+    FRICTION_MIN,
+    TASKS,
+)
+
+TASK_HELP = f"{' | '.join(TASKS)} (repeatable; default all)"
+MU_RANGE = f"[{FRICTION_MIN:g}, {FRICTION_MAX:g}]"
+
 app = typer.Typer(
     help="Aerial non-prehensile pushing: simulate, train, evaluate, render.",
     no_args_is_help=True,
@@ -122,11 +135,13 @@ SELECT_HELP = (
 def eval_command(
     policy: str = typer.Option(None, help="built-in policy: scripted (default) | random | zero"),
     checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
-    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
-    friction: str = typer.Option("0.2,0.3,0.4,0.5,0.6", help="comma-separated object-table mu"),
-    envs: int = typer.Option(100, help="envs per friction value"),
-    seconds: float = typer.Option(100.0, help="episode length (s)"),
-    seed: int = typer.Option(12345, help="evaluation seed (distinct from training seeds)"),
+    task: list[str] = typer.Option(None, help=TASK_HELP),
+    friction: str = typer.Option(
+        ",".join(f"{mu:g}" for mu in EVAL_FRICTIONS), help="comma-separated object-table mu"
+    ),
+    envs: int = typer.Option(EVAL_ENVS, help="envs per friction value"),
+    seconds: float = typer.Option(EVAL_SECONDS, help="episode length (s)"),
+    seed: int = typer.Option(EVAL_SEED, help="evaluation seed (distinct from training seeds)"),
     out: Path = typer.Option(None, help="write the results as JSON to this file"),
     select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:
@@ -146,7 +161,7 @@ def eval_command(
         source = _policy_source(policy, checkpoint, seed)
         config = EvalConfig(
             policy=source.label,
-            tasks=tuple(task) if task else ("alternating", "random"),
+            tasks=tuple(task) if task else TASKS,
             frictions=parse_frictions(friction),
             envs=envs,
             seconds=seconds,
@@ -179,10 +194,10 @@ def sweep(
     friction: str = typer.Option("0.2:0.6:0.1", help="lo:hi:step (inclusive) or a comma list"),
     policy: list[str] = typer.Option(None, help="built-in policy (repeatable; default scripted)"),
     checkpoint: list[Path] = typer.Option(None, help=CHECKPOINT_HELP + " (repeatable)"),
-    task: list[str] = typer.Option(None, help="alternating | random (repeatable; default both)"),
-    envs: int = typer.Option(100, help="envs per friction value"),
-    seconds: float = typer.Option(100.0, help="episode length (s)"),
-    seed: int = typer.Option(12345, help="evaluation seed"),
+    task: list[str] = typer.Option(None, help=TASK_HELP),
+    envs: int = typer.Option(EVAL_ENVS, help="envs per friction value"),
+    seconds: float = typer.Option(EVAL_SECONDS, help="episode length (s)"),
+    seed: int = typer.Option(EVAL_SEED, help="evaluation seed"),
     out: Path = typer.Option(Path("sweep"), help="output directory (created if missing)"),
     select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:
@@ -201,7 +216,7 @@ def sweep(
         configs = {
             source.label: EvalConfig(
                 policy=source.label,
-                tasks=tuple(task) if task else ("alternating", "random"),
+                tasks=tuple(task) if task else TASKS,
                 frictions=frictions,
                 envs=envs,
                 seconds=seconds,
@@ -238,10 +253,10 @@ def sweep(
 def render(
     policy: str = typer.Option(None, help="built-in policy: scripted (default) | random | zero"),
     checkpoint: Path = typer.Option(None, help=CHECKPOINT_HELP),
-    task: str = typer.Option("alternating", help="alternating | random"),
-    friction: float = typer.Option(0.4, help="object-table mu, in [0, 2]"),
+    task: str = typer.Option(TASKS[0], help=" | ".join(TASKS)),
+    friction: float = typer.Option(0.4, help=f"object-table mu, in {MU_RANGE}"),
     seconds: float = typer.Option(30.0, help="episode length (s)"),
-    seed: int = typer.Option(12345, help="seed (random goals, random policy)"),
+    seed: int = typer.Option(EVAL_SEED, help="seed (random goals, random policy)"),
     out: Path = typer.Option(Path("episode.mp4"), help="output MP4 file"),
     width: int = typer.Option(640, help="frame width (px), at least 640"),
     height: int = typer.Option(360, help="frame height (px), at least 360"),
@@ -251,16 +266,12 @@ def render(
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
     from aerialpush.atomic_io import check_writable
-    from aerialpush.config import TASKS, EnvConfig
+    from aerialpush.config import EnvConfig
 
     try:
         source = _policy_source(policy, checkpoint, seed)
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
-        if not 0.0 <= friction <= 2.0:
-            raise ValueError(f"friction {friction} is outside [0, 2]")
-        if not seconds >= 0.1:
-            raise ValueError(f"seconds must be at least one step (0.1 s), got {seconds}")
+        # the env's own checks: task, friction, episode length
+        EnvConfig(num_envs=1, task=task, friction=friction, episode_seconds=seconds)
         if width < 640 or height < 360:
             raise ValueError(f"frames must be at least 640x360, got {width}x{height}")
         if out.suffix.lower() != ".mp4":

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 TASKS = ("alternating", "random")
 FRICTION_MIN = 0.0
 FRICTION_MAX = 2.0
+# the evaluation protocol (docs/spec.md section 9)
+EVAL_FRICTIONS = (0.2, 0.3, 0.4, 0.5, 0.6)
+EVAL_SEED = 12345  # distinct from the training seeds (0, 1, ...)
+EVAL_ENVS = 100  # per friction value
+EVAL_SECONDS = 100.0  # s, episode length
 
 
 @dataclass(frozen=True)
@@ -97,6 +103,10 @@ class EnvConfig:
         if self.friction is not None and not isinstance(self.friction, (int, float)):
             object.__setattr__(self, "friction", tuple(float(v) for v in self.friction))
         friction_values(self)  # validates
+        if not (math.isfinite(self.episode_seconds) and self.episode_seconds >= self.control_dt):
+            raise ValueError(
+                f"seconds must be at least one step ({self.control_dt:g} s), got {self.episode_seconds}"
+            )
 
     @property
     def substeps_per_step(self) -> int:

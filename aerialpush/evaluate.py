@@ -12,13 +12,20 @@ from dataclasses import asdict, dataclass, field
 
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from aerialpush.config import TASKS, EnvConfig, SimConfig
+from aerialpush.config import (
+    EVAL_ENVS,
+    EVAL_FRICTIONS,
+    EVAL_SECONDS,
+    EVAL_SEED,
+    FRICTION_MAX,
+    FRICTION_MIN,
+    TASKS,
+    EnvConfig,
+    SimConfig,
+)
 from aerialpush.env import PushEnv
 from aerialpush.policies import Policy
 from aerialpush.rollout import rollout
-
-DEFAULT_FRICTIONS = (0.2, 0.3, 0.4, 0.5, 0.6)
-DEFAULT_EVAL_SEED = 12345  # distinct from the training seeds (0, 1, ...)
 
 
 @dataclass(frozen=True)
@@ -27,10 +34,10 @@ class EvalConfig:
 
     policy: str = "scripted"
     tasks: tuple[str, ...] = TASKS
-    frictions: tuple[float, ...] = DEFAULT_FRICTIONS
-    envs: int = 100  # per friction
-    seconds: float = 100.0  # s, episode length
-    seed: int = DEFAULT_EVAL_SEED
+    frictions: tuple[float, ...] = EVAL_FRICTIONS
+    envs: int = EVAL_ENVS  # per friction
+    seconds: float = EVAL_SECONDS  # s, episode length
+    seed: int = EVAL_SEED
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self):
@@ -44,8 +51,8 @@ class EvalConfig:
         if not self.frictions:
             raise ValueError("at least one friction value is needed")
         for mu in self.frictions:
-            if not (isinstance(mu, (int, float)) and 0.0 <= mu <= 2.0):
-                raise ValueError(f"friction {mu!r} is outside [0, 2]")
+            if not (isinstance(mu, (int, float)) and FRICTION_MIN <= mu <= FRICTION_MAX):
+                raise ValueError(f"friction {mu!r} is outside [{FRICTION_MIN:g}, {FRICTION_MAX:g}]")
         if not (math.isfinite(self.seconds) and self.seconds >= 0.1):
             raise ValueError(f"seconds must be at least one step (0.1 s), got {self.seconds}")
 
@@ -147,8 +154,8 @@ def parse_frictions(text: str) -> tuple[float, ...]:
             value = float(item)
         except ValueError:
             raise ValueError(f"friction {item!r} is not a number") from None
-        if not (0.0 <= value <= 2.0):
-            raise ValueError(f"friction {value} is outside [0, 2]")
+        if not (FRICTION_MIN <= value <= FRICTION_MAX):
+            raise ValueError(f"friction {value} is outside [{FRICTION_MIN:g}, {FRICTION_MAX:g}]")
         values.append(value)
     return tuple(values)
 

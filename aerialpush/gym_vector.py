@@ -20,12 +20,18 @@ class PushVectorEnv(gym.vector.VectorEnv):
     def __init__(self, config: EnvConfig | None = None):
         self.env = PushEnv(config)
         self.num_envs = self.env.num_envs
-        spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (16,), np.float32)}
-        if self.env.config.depth:
-            size = self.env.config.depth_size
-            spaces["depth"] = gym.spaces.Box(0.0, 1.0, (1, size, size), np.float32)
+        # the model inputs of obs_space (vectors unbounded, images in [0, 1]); flags and rewards
+        # are returned separately, as Gymnasium's step does
+        spaces = {
+            name: gym.spaces.Box(
+                *((0.0, 1.0) if len(shape) == 3 else (-np.inf, np.inf)), shape, np.float32
+            )
+            for name, (shape, _) in self.env.obs_space.items()
+            if name not in ("reward", "is_first", "is_last", "is_terminal")
+        }
         self.single_observation_space = gym.spaces.Dict(spaces)
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        shape, low, high = self.env.act_space
+        self.single_action_space = gym.spaces.Box(low, high, shape, np.float32)
         self.observation_space = gym.vector.utils.batch_space(
             self.single_observation_space, self.num_envs
         )

@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.config import TASKS  # noqa: E402
 from aerialpush.run_log import read_metrics  # noqa: E402
 
 PANELS = (
@@ -55,11 +56,7 @@ def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -
         for col, (key, title) in enumerate(PANELS):
             ax = axes[row][col]
             for label, records in zip(labels, runs, strict=True):
-                keys = (
-                    [key]
-                    if "*" not in key
-                    else [key.replace("*", task) for task in ("alternating", "random")]
-                )
+                keys = [key] if "*" not in key else [key.replace("*", task) for task in TASKS]
                 for k in keys:
                     xs, ys = _series(records, k, x_key)
                     if not xs:

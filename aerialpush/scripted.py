@@ -54,12 +54,13 @@ PHASES = ("approach", "descend", "push", "backoff")
 
 @dataclass(frozen=True)
 class ScriptedConfig:
-    """Gains and geometry of the scripted pusher (SI units)."""
+    """Gains and heights of the scripted pusher (SI units); the scene's own numbers (table
+    height, cube size, table top) come from the assets (`ScriptedPusher.for_env`)."""
 
-    half_edge: float = 0.05  # m, cube centre to a face
-    push_height: float = 0.815  # m, arm tip height while pushing (cube 0.75-0.85, tip radius 0.012)
-    travel_height: float = 0.95  # m, arm tip height while repositioning (cube top 0.85)
-    clear_height: float = 0.90  # m, tip above this clears the cube top while backing off
+    # arm tip heights above the table top (the cube spans 0-0.1 m above it, tip radius 0.012)
+    push_height_above_table: float = 0.065  # m, while pushing
+    travel_height_above_table: float = 0.20  # m, while repositioning
+    clear_height_above_table: float = 0.15  # m, above this the tip clears the cube top
     standoff: float = 0.04  # m, gap between the tip and the face before descending
     position_gain: float = 2.0  # 1/s, tip position error -> velocity command
     max_speed: float = 0.5  # m/s, repositioning speed
@@ -115,9 +116,17 @@ class ScriptedPusher:
         config: ScriptedConfig | None = None,
         control_dt: float = 0.1,
         table_half: tuple[float, float] = (0.4, 0.25),
+        table_top_z: float = 0.75,
+        half_edge: float = 0.05,
     ):
+        """table_half: m, half extents of the table top; table_top_z: m, its height; half_edge:
+        m, cube centre to a face (the scene's numbers, from the assets in `for_env`)."""
         self.table_half = torch.tensor(table_half)
-        self.config = config or ScriptedConfig()
+        self.config = c = config or ScriptedConfig()
+        self.half_edge = half_edge
+        self.push_height = table_top_z + c.push_height_above_table  # m, absolute
+        self.travel_height = table_top_z + c.travel_height_above_table
+        self.clear_height = table_top_z + c.clear_height_above_table
         self.dt = control_dt
         self.tip = torch.tensor(arm_tip)
         self.limits = (speed_xy, speed_z, heading_max, yaw_rate_max)
@@ -145,6 +154,8 @@ class ScriptedPusher:
             config,
             env.config.control_dt,
             tuple(v / 2 for v in env.sim.assets.table_top_size),
+            env.sim.assets.table_top_z,
+            act.object_half[0],
         )
 
     def reset(self, mask: torch.Tensor) -> None:
@@ -202,20 +213,20 @@ class ScriptedPusher:
         u_perp = torch.stack([-u[:, 1], u[:, 0]], -1)
         n = torch.stack([torch.cos(normal_dir), torch.sin(normal_dir)], -1)
         t = torch.stack([-n[:, 1], n[:, 0]], -1)
-        offset = -c.half_edge * torch.tan(alpha) - c.turn_gain * phi
+        offset = -self.half_edge * torch.tan(alpha) - c.turn_gain * phi
         offset = offset.clamp(-c.max_offset, c.max_offset)
-        contact = cube - c.half_edge * n + offset[:, None] * t  # on the face
+        contact = cube - self.half_edge * n + offset[:, None] * t  # on the face
         pre_push = contact - c.standoff * u
 
         rel = tip[:, :2] - cube
-        gap = -(rel * n).sum(-1) - c.half_edge  # tip to the face plane, along the normal
+        gap = -(rel * n).sum(-1) - self.half_edge  # tip to the face plane, along the normal
         along_face = (rel * t).sum(-1)
         # tip to the cube's footprint (xy), in the cube's frame
         cos_c, sin_c = torch.cos(cube_yaw), torch.sin(cube_yaw)
         local = torch.stack(
             [cos_c * rel[:, 0] + sin_c * rel[:, 1], -sin_c * rel[:, 0] + cos_c * rel[:, 1]], -1
         )
-        box_dist = (local.abs() - c.half_edge).clamp_min(0.0).norm(dim=-1)
+        box_dist = (local.abs() - self.half_edge).clamp_min(0.0).norm(dim=-1)
         yaw_err = _wrap(push_dir - yaw)
         xy_err = (pre_push - tip[:, :2]).norm(dim=-1)
 
@@ -223,19 +234,19 @@ class ScriptedPusher:
         lost = (
             (gap > c.lost_gap)
             | (gap < -0.02)
-            | (along_face.abs() > c.half_edge + 0.01)
+            | (along_face.abs() > self.half_edge + 0.01)
             | (_wrap(yaw - normal_dir).abs() > c.lost_angle)
             | (phi.abs() > c.lost_goal_angle)
         )
         lost |= cube_tilt > c.max_cube_tilt
         phase = torch.where((phase == PUSH) & lost, BACKOFF, phase)
-        cleared = (tip[:, 2] > c.clear_height) | (box_dist > c.clear_distance)
+        cleared = (tip[:, 2] > self.clear_height) | (box_dist > c.clear_distance)
         phase = torch.where((phase == BACKOFF) & cleared, APPROACH, phase)
         phase = torch.where((phase == DESCEND) & (xy_err > 2 * c.aligned_position), APPROACH, phase)
         aligned = (xy_err < c.aligned_position) & (yaw_err.abs() < c.aligned_yaw)
         phase = torch.where((phase == APPROACH) & aligned, DESCEND, phase)
         settled = v_v[:, 2].abs() < c.settled_climb  # the descent has stopped
-        at_height = ((tip[:, 2] - c.push_height).abs() < c.at_height_tol) & settled
+        at_height = ((tip[:, 2] - self.push_height).abs() < c.at_height_tol) & settled
         phase = torch.where((phase == DESCEND) & at_height, PUSH, phase)
         self.phase = phase
         pushing = phase == PUSH
@@ -247,7 +258,7 @@ class ScriptedPusher:
         v_xy = v_xy * (1.0 - yaw_err.abs().clamp(max=0.8))[:, None]
         # never sweep a low tip across the cube: climb first
         blocked = (
-            (tip[:, 2] < c.clear_height)
+            (tip[:, 2] < self.clear_height)
             & (box_dist < c.clear_distance)
             & (xy_err > c.aligned_position)
         )
@@ -290,16 +301,18 @@ class ScriptedPusher:
         low = (
             (phase == PUSH) | (phase == DESCEND) | ((phase == BACKOFF) & (box_dist < c.backoff_gap))
         )
-        target_z = torch.where(low, c.push_height, c.travel_height)
+        target_z = torch.where(low, self.push_height, self.travel_height)
         z_err = target_z - tip[:, 2]
         # in contact, a climb command drags the tip along the face: friction pitches the vehicle
         band = torch.where(
-            tip[:, 2] < c.push_height,
-            (tip[:, 2] - (c.push_height - c.height_band_low)).clamp(max=0.0),
-            (tip[:, 2] - (c.push_height + c.height_band_high)).clamp(min=0.0),
+            tip[:, 2] < self.push_height,
+            (tip[:, 2] - (self.push_height - c.height_band_low)).clamp(max=0.0),
+            (tip[:, 2] - (self.push_height + c.height_band_high)).clamp(min=0.0),
         )
         z_err = torch.where(touching, -band, z_err)
-        z_err = torch.where(release & (tip[:, 2] > c.push_height - c.height_band_low), 0.0, z_err)
+        z_err = torch.where(
+            release & (tip[:, 2] > self.push_height - c.height_band_low), 0.0, z_err
+        )
         v_z = (c.height_gain * z_err).clamp(-c.max_descent, c.max_climb)
         return self._to_action(v_xy, v_z, c.yaw_gain * yaw_err, yaw)
 

@@ -26,7 +26,7 @@ import torch
 from aerialpush.arguments import finite_real, per_env, real_tensor, unit_quaternions, whole_number
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyViews, body_index, field_columns
-from aerialpush.config import SimConfig
+from aerialpush.config import FRICTION_MAX, FRICTION_MIN, SimConfig
 from aerialpush.kernels import world as kworld
 from aerialpush.kernels.shaded import render_shaded
 from aerialpush.runtime import init_taichi, torch_dtype
@@ -229,10 +229,13 @@ class Simulator:
 
     # ------------------------------------------------------------------ environment parameters
     def set_friction(self, mu) -> None:
-        """Object-table Coulomb friction: a float for all envs or a [N] tensor, each in [0, 2]."""
+        """Object-table Coulomb friction: a float for all envs or a [N] tensor, each in
+        [FRICTION_MIN, FRICTION_MAX] = [0, 2]."""
         mu = per_env("friction", self._as_tensor("friction", mu), self.num_envs, ())
-        if not torch.all((mu >= 0.0) & (mu <= 2.0)):
-            raise ValueError(f"friction must lie in [0, 2], got {mu.tolist()}")
+        if not torch.all((mu >= FRICTION_MIN) & (mu <= FRICTION_MAX)):
+            raise ValueError(
+                f"friction must lie in [{FRICTION_MIN:g}, {FRICTION_MAX:g}], got {mu.tolist()}"
+            )
         self._mu = mu.clone()
         self._upload_env_params()
 

@@ -14,10 +14,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from aerialpush.evaluate import DEFAULT_FRICTIONS, EvalConfig, evaluate
+from aerialpush.config import EVAL_FRICTIONS
+from aerialpush.evaluate import EvalConfig, evaluate
 
 SNAPSHOTS = "snapshots"
-SCREEN = EvalConfig(policy="screen", frictions=DEFAULT_FRICTIONS, envs=10, seconds=100.0, seed=2027)
+SCREEN = EvalConfig(policy="screen", frictions=EVAL_FRICTIONS, envs=10, seconds=100.0, seed=2027)
 SELECTIONS = ("latest", "first-goal")
 
 
