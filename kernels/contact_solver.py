@@ -1,70 +1,238 @@
-"""Velocity-level contact laws: contact mass, tangent basis, Coulomb cone, normal bias.
+"""`ContactSet`: per-env contact manifolds and the sequential-impulse solver that resolves them.
 
-Sequential impulses: each contact's normal impulse is accumulated and kept >= 0, its 2-D friction
-impulse is solved with the coupled tangent mass and projected onto the disc
-|lambda_t| <= mu lambda_n.
-Iterating this over all contacts (Gauss-Seidel) holds static friction without creep and removes
-exactly mu lambda_n of tangential momentum per substep while sliding (deceleration mu g).
+A manifold is the set of points one pair of shapes touches at, with one normal (from body b to
+body a) and one friction coefficient. Normal impulses are solved per point; friction is solved per
+manifold at the points' centroid (a 2-D impulse inside the Coulomb disc of radius mu * sum of the
+normal impulses) plus a torsional impulse about the normal (limit mu * sum * r_twist). Solving
+friction per patch rather than per point makes the tangential impulse exactly mu * N while sliding
+and exactly the needed amount while sticking, independent of the point order, so a pushed box
+neither creeps nor spins from Gauss-Seidel bias.
+
+Each constraint row (a point's normal, a manifold's two tangents and its twist axis) keeps its
+Jacobian's angular parts and the bodies' angular responses from `_prepare`, so a solver sweep is
+dot products and vector updates only.
 """
 
 import taichi as ti
 
+from . import bodies as bd
+from . import contact_laws as law
 from .geometry import mat3, vec3
 
-vec2 = ti.math.vec2
-mat2 = ti.math.mat2
+
+@ti.data_oriented
+class ContactSet:
+    """Contact storage for N envs: up to max_points points in up to max_manifolds manifolds each.
+
+    inv_masses: (1/m) of the two dynamic bodies (kg^-1); body index -1 is static.
+    """
+
+    def __init__(self, num_envs: int, max_points: int, max_manifolds: int, inv_masses: tuple):
+        self.max_points = max_points
+        self.max_manifolds = max_manifolds
+        self.inv_masses = tuple(float(v) for v in inv_masses)
+        self.num_points = ti.field(ti.i32, shape=num_envs)
+        self.num_manifolds = ti.field(ti.i32, shape=num_envs)
+        self.point = ti.Struct.field(
+            {
+                "p": vec3,
+                "depth": float,
+                "rx_a": vec3,  # r_a x n
+                "rx_b": vec3,
+                "ang_a": vec3,  # I_a^-1 (r_a x n)
+                "ang_b": vec3,
+                "mass_n": float,
+                "bias": float,
+                "lam_n": float,
+            },
+            shape=(num_envs, max_points),
+        )
+        self.manifold = ti.Struct.field(
+            {
+                "n": vec3,
+                "a": ti.i32,
+                "b": ti.i32,
+                "mu": float,
+                "flag": ti.i32,
+                "start": ti.i32,
+                "count": ti.i32,
+                "t1": vec3,
+                "t2": vec3,
+                "rx1_a": vec3,  # r_a x t1 at the centroid, and so on
+                "rx1_b": vec3,
+                "ang1_a": vec3,
+                "ang1_b": vec3,
+                "rx2_a": vec3,
+                "rx2_b": vec3,
+                "ang2_a": vec3,
+                "ang2_b": vec3,
+                "twist_a": vec3,  # I_a^-1 n
+                "twist_b": vec3,
+                "mass_t": law.mat2,
+                "mass_twist": float,
+                "twist_radius": float,
+                "lam_t": law.vec2,
+                "lam_twist": float,
+            },
+            shape=(num_envs, max_manifolds),
+        )
+
+    @ti.func
+    def clear(self, i_b):
+        self.num_points[i_b] = 0
+        self.num_manifolds[i_b] = 0
+
+    @ti.func
+    def push(self, i_b, count, points, normal: vec3, depths, a, b, mu, flag):
+        """Add the `count` points (rows of `points`, depths in m) of one pair as a manifold."""
+        slot = self.num_manifolds[i_b]
+        start = self.num_points[i_b]
+        n = ti.min(count, self.max_points - start)
+        if n > 0 and slot < self.max_manifolds:
+            m = self.manifold[i_b, slot]
+            m.n = normal
+            m.a = a
+            m.b = b
+            m.mu = mu
+            m.flag = flag
+            m.start = start
+            m.count = n
+            self.manifold[i_b, slot] = m
+            for k in range(n):
+                self.point[i_b, start + k].p = vec3(points[k, 0], points[k, 1], points[k, 2])
+                self.point[i_b, start + k].depth = depths[k]
+            self.num_points[i_b] = start + n
+            self.num_manifolds[i_b] = slot + 1
+
+    @ti.func
+    def _inv_mass(self, body):
+        inv = 0.0
+        if body == bd.VEHICLE:
+            inv = self.inv_masses[bd.VEHICLE]
+        elif body == bd.OBJECT:
+            inv = self.inv_masses[bd.OBJECT]
+        return inv
+
+    @ti.func
+    def _inertia_and_offset(self, bodies, k, p: vec3):
+        """(inverse inertia in W, offset of point p from the centre) of body k; zero for STATIC."""
+        inv_inertia = mat3(0.0)
+        r = vec3(0.0, 0.0, 0.0)
+        if k >= 0:
+            body = bd.body(bodies, k)
+            inv_inertia = body.inv_inertia
+            r = p - body.pos
+        return inv_inertia, r
+
+    @ti.func
+    def _prepare(self, i_b, bodies, dt, baumgarte, slop, max_speed):
+        for j in range(self.num_manifolds[i_b]):
+            m = self.manifold[i_b, j]
+            inv_mass_sum = self._inv_mass(m.a) + self._inv_mass(m.b)
+            centre = vec3(0.0, 0.0, 0.0)
+            for k in range(m.start, m.start + m.count):
+                pt = self.point[i_b, k]
+                ia, r_a = self._inertia_and_offset(bodies, m.a, pt.p)
+                ib, r_b = self._inertia_and_offset(bodies, m.b, pt.p)
+                pt.rx_a, pt.ang_a = law.angular_row(ia, r_a, m.n)
+                pt.rx_b, pt.ang_b = law.angular_row(ib, r_b, m.n)
+                pt.mass_n = 1.0 / law.row_mass_inverse(
+                    inv_mass_sum, pt.rx_a, pt.ang_a, pt.rx_b, pt.ang_b
+                )
+                pt.bias = law.normal_bias(pt.depth, dt, baumgarte, slop, max_speed)
+                pt.lam_n = 0.0
+                self.point[i_b, k] = pt
+                centre += pt.p
+            centre /= m.count
+            spread = 0.0
+            for k in range(m.start, m.start + m.count):
+                spread += (self.point[i_b, k].p - centre).norm()
+            # torsion arm: 2/3 of the mean distance of the points from their centroid (a uniform disc)
+            m.twist_radius = (2.0 / 3.0) * spread / m.count
+            ia, r_a = self._inertia_and_offset(bodies, m.a, centre)
+            ib, r_b = self._inertia_and_offset(bodies, m.b, centre)
+            m.t1, m.t2 = law.tangent_basis(m.n)
+            m.rx1_a, m.ang1_a = law.angular_row(ia, r_a, m.t1)
+            m.rx1_b, m.ang1_b = law.angular_row(ib, r_b, m.t1)
+            m.rx2_a, m.ang2_a = law.angular_row(ia, r_a, m.t2)
+            m.rx2_b, m.ang2_b = law.angular_row(ib, r_b, m.t2)
+            m.mass_t = law.tangent_mass(
+                inv_mass_sum,
+                m.rx1_a, m.ang1_a, m.rx1_b, m.ang1_b,
+                m.rx2_a, m.ang2_a, m.rx2_b, m.ang2_b,
+            )  # fmt: skip
+            m.twist_a = ia @ m.n
+            m.twist_b = ib @ m.n
+            m.mass_twist = 1.0 / ti.max(m.n.dot(m.twist_a + m.twist_b), 1e-12)
+            m.lam_t = law.vec2(0.0, 0.0)
+            m.lam_twist = 0.0
+            self.manifold[i_b, j] = m
+
+    @ti.func
+    def solve(self, i_b, bodies, dt, iterations: ti.template(), baumgarte, slop, max_speed):
+        """Sequential impulses on the velocities of `bodies` (a bodies.Bodies value; returned
+        updated), restitution 0."""
+        self._prepare(i_b, bodies, dt, baumgarte, slop, max_speed)
+        zero = vec3(0.0, 0.0, 0.0)
+        out = bodies
+        for _ in range(iterations):
+            for j in range(self.num_manifolds[i_b]):
+                m = self.manifold[i_b, j]
+                a, b = m.a, m.b
+                im_a, im_b = self._inv_mass(a), self._inv_mass(b)
+                total = 0.0
+                for k in range(m.start, m.start + m.count):
+                    pt = self.point[i_b, k]
+                    v_n = _row_velocity(out, a, b, m.n, pt.rx_a, pt.rx_b)
+                    lam_n = ti.max(pt.lam_n + pt.mass_n * (pt.bias - v_n), 0.0)
+                    out = _apply_row(
+                        out, a, b, lam_n - pt.lam_n, m.n, im_a, im_b, pt.ang_a, pt.ang_b
+                    )
+                    self.point[i_b, k].lam_n = lam_n
+                    total += lam_n
+                v_t = law.vec2(
+                    _row_velocity(out, a, b, m.t1, m.rx1_a, m.rx1_b),
+                    _row_velocity(out, a, b, m.t2, m.rx2_a, m.rx2_b),
+                )
+                lam_t = law.project_to_cone(m.lam_t - m.mass_t @ v_t, m.mu, total)
+                d_t = lam_t - m.lam_t
+                out = _apply_row(out, a, b, d_t[0], m.t1, im_a, im_b, m.ang1_a, m.ang1_b)
+                out = _apply_row(out, a, b, d_t[1], m.t2, im_a, im_b, m.ang2_a, m.ang2_b)
+                spin = _row_velocity(out, a, b, zero, m.n, m.n)
+                limit = m.mu * total * m.twist_radius
+                lam_twist = ti.min(ti.max(m.lam_twist - m.mass_twist * spin, -limit), limit)
+                out = _apply_row(
+                    out, a, b, lam_twist - m.lam_twist, zero, 0.0, 0.0, m.twist_a, m.twist_b
+                )
+                self.manifold[i_b, j].lam_t = lam_t
+                self.manifold[i_b, j].lam_twist = lam_twist
+        return out
+
+    @ti.func
+    def touched(self, i_b):
+        """Bit mask (1 << flag) of the flags of every manifold that carried a normal impulse."""
+        mask = 0
+        for j in range(self.num_manifolds[i_b]):
+            m = self.manifold[i_b, j]
+            carried = 0.0
+            for k in range(m.start, m.start + m.count):
+                carried += self.point[i_b, k].lam_n
+            if carried > 0.0:
+                mask |= 1 << m.flag
+        return mask
 
 
 @ti.func
-def angular_row(inv_inertia: mat3, r: vec3, direction: vec3):
-    """A contact row's angular part for one body at offset r (m) from its centre: (r x d, the
-    change of that body's angular velocity per unit impulse along d, I^-1 (r x d))."""
-    rx = r.cross(direction)
-    return rx, inv_inertia @ rx
+def _row_velocity(bodies, a, b, linear: vec3, rx_a: vec3, rx_b: vec3):
+    """Relative velocity of body a minus body b along a constraint row:
+    linear . (v_a - v_b) + rx_a . w_a - rx_b . w_b."""
+    v_a, w_a = bd.velocity(bodies, a)
+    v_b, w_b = bd.velocity(bodies, b)
+    return linear.dot(v_a - v_b) + rx_a.dot(w_a) - rx_b.dot(w_b)
 
 
 @ti.func
-def row_mass_inverse(inv_mass_sum, rx_a: vec3, ang_a: vec3, rx_b: vec3, ang_b: vec3):
-    """d^T K d for a unit direction d: the change of relative velocity along d per unit impulse,
-    K = (1/m_a + 1/m_b) 1 - [r_a]x I_a^-1 [r_a]x - [r_b]x I_b^-1 [r_b]x."""
-    return inv_mass_sum + rx_a.dot(ang_a) + rx_b.dot(ang_b)
-
-
-@ti.func
-def tangent_basis(n: vec3):
-    """Two unit vectors orthogonal to the unit normal n and to each other."""
-    helper = vec3(1.0, 0.0, 0.0) if ti.abs(n[0]) < 0.57 else vec3(0.0, 1.0, 0.0)
-    t1 = n.cross(helper).normalized()
-    return t1, n.cross(t1)
-
-
-@ti.func
-def tangent_mass(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_b, ang2_b) -> mat2:
-    """Inverse of the 2x2 tangential block of K for orthonormal tangents t1, t2 (rows 1 and 2)."""
-    k11 = row_mass_inverse(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b)
-    k22 = row_mass_inverse(inv_mass_sum, rx2_a, ang2_a, rx2_b, ang2_b)
-    k12 = rx1_a.dot(ang2_a) + rx1_b.dot(ang2_b)
-    return mat2([k11, k12], [k12, k22]).inverse()
-
-
-@ti.func
-def normal_bias(depth, dt, baumgarte, slop, max_speed):
-    """Target separating velocity (m/s): push out a fraction of the penetration beyond the slop, at
-    most max_speed; for a gap (depth < 0, speculative contact) allow closing it within this substep."""
-    bias = 0.0
-    if depth > slop:
-        bias = ti.min(baumgarte * (depth - slop) / dt, max_speed)
-    elif depth < 0.0:
-        bias = depth / dt
-    return bias
-
-
-@ti.func
-def project_to_cone(lambda_t: vec2, mu, lambda_n) -> vec2:
-    """Coulomb: clamp the accumulated friction impulse onto the disc of radius mu * lambda_n."""
-    limit = mu * lambda_n
-    norm = lambda_t.norm()
-    out = lambda_t
-    if norm > limit:
-        out = lambda_t * (limit / ti.max(norm, 1e-12))
-    return out
+def _apply_row(bodies, a, b, lam, linear: vec3, inv_mass_a, inv_mass_b, ang_a: vec3, ang_b: vec3):
+    """`bodies` after an impulse lam along a row: +lam on body a, -lam on body b."""
+    out = bd.add_velocity(bodies, a, (lam * inv_mass_a) * linear, lam * ang_a)
+    return bd.add_velocity(out, b, -(lam * inv_mass_b) * linear, -lam * ang_b)

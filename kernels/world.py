@@ -12,7 +12,7 @@ import taichi as ti
 
 from . import collide, quadrotor, raycast
 from .bodies import OBJECT, STATIC, VEHICLE, Bodies, Body
-from .contacts import ContactSet
+from .contact_solver import ContactSet
 from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 
