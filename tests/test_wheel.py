@@ -64,13 +64,19 @@ def _tree_files(tree: Path) -> dict[str, Path]:
 def built(tmp_path_factory) -> tuple[Path, Path]:
     """(the wheel, the copy of the tree it was built from), built without build isolation: an
     isolated build downloads setuptools, which needs a package index."""
+    # requirements.txt pins setuptools, so CI always builds; elsewhere a missing builder skips
+    missing = None
     if importlib.util.find_spec("setuptools") is None:
-        pytest.skip("setuptools is not installed: no offline wheel build")
-    if (
+        missing = "setuptools is not installed: no offline wheel build"
+    elif (
         importlib.util.find_spec("setuptools.command.bdist_wheel") is None
         and importlib.util.find_spec("wheel") is None
     ):
-        pytest.skip("setuptools < 70.1 needs the `wheel` package, which is not installed")
+        missing = "setuptools < 70.1 needs the `wheel` package, which is not installed"
+    if missing:
+        if os.environ.get("CI"):
+            pytest.fail(missing)
+        pytest.skip(missing)
     tree = tmp_path_factory.mktemp("tree")
     _copy_tree(tree)
     out = tmp_path_factory.mktemp("wheelhouse")
