@@ -148,5 +148,5 @@ def friction_values(config: EnvConfig) -> list[float]:
             raise ValueError(f"friction has {len(values)} values for {config.num_envs} envs")
     for v in values:
         if not (FRICTION_MIN <= v <= FRICTION_MAX):  # also rejects NaN
-            raise ValueError(f"friction {v!r} is outside [{FRICTION_MIN}, {FRICTION_MAX}]")
+            raise ValueError(f"friction {v!r} is outside [{FRICTION_MIN:g}, {FRICTION_MAX:g}]")
     return values
