@@ -12,7 +12,7 @@ import numpy as np
 import trimesh
 
 from aerialpush.config import SimConfig
-from aerialpush.kernels.params import WorldParams
+from aerialpush.kernels.params import ActionScale, ControllerGains, SolverParams, WorldParams
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,12 @@ def load_assets(directory: Path | None = None) -> SceneAssets:
     directory = Path(directory) if directory is not None else assets_dir()
     scene = tomllib.loads((directory / "scene.toml").read_text())
     vehicle = tomllib.loads((directory / "vehicle.toml").read_text())
+    restitution = scene["friction"].get("restitution", 0.0)
+    if restitution != 0.0:
+        raise ValueError(
+            f"scene.toml: restitution must be 0 (the contact solver is perfectly inelastic), "
+            f"got {restitution}"
+        )
     obj = scene["object"]
     mesh = trimesh.load(directory / obj["mesh"], force="mesh")
     extents = mesh.bounding_box.extents
@@ -114,14 +120,18 @@ def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
         motor_time_constant=v["rotors"]["time_constant"],
         thrust_min=v["rotors"]["thrust_min"],
         thrust_max=v["rotors"]["thrust_max"],
-        k_vel=tup(ctl["k_vel"]),
-        k_rot=tup(ctl["k_rot"]),
-        k_omega=tup(ctl["k_omega"]),
-        max_tilt=math.radians(ctl["max_tilt"]),
-        speed_xy=act["speed_xy"],
-        speed_z=act["speed_z"],
-        heading_max=act["heading_max"],
-        yaw_rate_max=act["yaw_rate_max"],
+        controller=ControllerGains(
+            k_vel=tup(ctl["k_vel"]),
+            k_rot=tup(ctl["k_rot"]),
+            k_omega=tup(ctl["k_omega"]),
+            max_tilt=math.radians(ctl["max_tilt"]),
+        ),
+        action=ActionScale(
+            speed_xy=act["speed_xy"],
+            speed_z=act["speed_z"],
+            heading_max=act["heading_max"],
+            yaw_rate_max=act["yaw_rate_max"],
+        ),
         camera_position=tup(cam["position"]),
         camera_pitch_down=math.radians(cam["pitch_down"]),
         camera_hfov=math.radians(cam["horizontal_fov"]),
@@ -130,11 +140,13 @@ def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
         mu_vehicle_object=fr["vehicle_object"],
         mu_vehicle_static=fr["vehicle_static"],
         mu_object_static=fr["object_static"],
-        substep=sim.substep,
-        solver_iterations=sim.solver_iterations,
-        baumgarte=sim.baumgarte,
-        penetration_slop=sim.penetration_slop,
-        max_depenetration_speed=sim.max_depenetration_speed,
-        contact_margin=sim.contact_margin,
-        max_contacts=sim.max_contacts,
+        solver=SolverParams(
+            substep=sim.substep,
+            iterations=sim.solver_iterations,
+            baumgarte=sim.baumgarte,
+            penetration_slop=sim.penetration_slop,
+            max_depenetration_speed=sim.max_depenetration_speed,
+            contact_margin=sim.contact_margin,
+            max_contacts=sim.max_contacts,
+        ),
     )

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from aerialpush.kernels.bodies import OBJECT, VEHICLE
-from aerialpush.kernels.world import STATE_FIELDS, STATE_WIDTH
+from aerialpush.kernels.constants import STATE_FIELDS, STATE_WIDTH
 
 BODY_FIELDS = tuple(STATE_FIELDS)  # ("pos", "quat", "vel", "omega")
 BODY_NAMES = ("vehicle", "object")

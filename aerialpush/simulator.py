@@ -27,8 +27,10 @@ from aerialpush.arguments import finite_real, per_env, real_tensor, unit_quatern
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyViews, body_index, field_columns
 from aerialpush.config import FRICTION_MAX, FRICTION_MIN, SimConfig
-from aerialpush.kernels import world as kworld
+from aerialpush.kernels import camera as kcamera
+from aerialpush.kernels import constants as kc
 from aerialpush.kernels.shaded import render_shaded
+from aerialpush.kernels.world import World
 from aerialpush.runtime import init_taichi, torch_dtype
 
 
@@ -52,11 +54,11 @@ class BodyState:
 class Touch(IntEnum):
     """Columns of the contact flags (`Simulator.state_touch()`, `BodyState.touch`)."""
 
-    VEHICLE_OBJECT = kworld.TOUCH_VEHICLE_OBJECT
-    VEHICLE_TABLE = kworld.TOUCH_VEHICLE_TABLE
-    VEHICLE_ROOM = kworld.TOUCH_VEHICLE_ROOM  # floor, walls, ceiling
-    OBJECT_TABLE = kworld.TOUCH_OBJECT_TABLE
-    OBJECT_ROOM = kworld.TOUCH_OBJECT_ROOM
+    VEHICLE_OBJECT = kc.TOUCH_VEHICLE_OBJECT
+    VEHICLE_TABLE = kc.TOUCH_VEHICLE_TABLE
+    VEHICLE_ROOM = kc.TOUCH_VEHICLE_ROOM  # floor, walls, ceiling
+    OBJECT_TABLE = kc.TOUCH_OBJECT_TABLE
+    OBJECT_ROOM = kc.TOUCH_OBJECT_ROOM
 
 
 TOUCH_NAMES = tuple(flag.name.lower() for flag in sorted(Touch))
@@ -90,19 +92,19 @@ class Simulator:
         self.dtype = torch_dtype(self.sim_config.precision)
         self.num_envs = num_envs
         self.params = world_params(self.assets, self.sim_config)
-        self.world = kworld.World(num_envs, self.params)
+        self.world = World(num_envs, self.params)
         n, opts = num_envs, dict(device=self.device, dtype=self.dtype)
-        self._state = torch.zeros(n, 2, kworld.STATE_WIDTH, **opts)
+        self._state = torch.zeros(n, 2, kc.STATE_WIDTH, **opts)
         self._views = BodyViews.of(self._state)  # named views of the mirror, built once
         self._thrust = torch.zeros(n, 4, **opts)
-        self._touch = torch.zeros(n, kworld.NUM_TOUCH_FLAGS, device=self.device, dtype=torch.int32)
+        self._touch = torch.zeros(n, kc.NUM_TOUCH_FLAGS, device=self.device, dtype=torch.int32)
         self._mu = torch.full((n,), 0.5, **opts)
         self._object_force = torch.zeros(n, 3, **opts)
         self._command = torch.zeros(n, 4, **opts)
         self._no_camera_pose = torch.zeros(n, 7, **opts)  # unused with the vehicle camera
         self._self_views: dict[tuple[int, int], torch.Tensor] = {}
         self._images: dict[tuple, torch.Tensor] = {}  # render_rgb's output buffers
-        self._mode = kworld.MODE_VELOCITY
+        self._mode = kc.MODE_VELOCITY
         self._fresh = False
         self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
         self._upload_env_params()
@@ -112,7 +114,7 @@ class Simulator:
     @property
     def substep(self) -> float:
         """Physics step in s."""
-        return self.params.substep
+        return self.params.solver.substep
 
     @property
     def gravity(self) -> float:
@@ -129,7 +131,7 @@ class Simulator:
 
     def start_state(self) -> torch.Tensor:
         """The [2, 13] start state (vehicle, object) from the assets."""
-        s = torch.zeros(2, kworld.STATE_WIDTH, device=self.device, dtype=self.dtype)
+        s = torch.zeros(2, kc.STATE_WIDTH, device=self.device, dtype=self.dtype)
         start = BodyViews.of(s)
         start.vehicle.pos[:] = torch.tensor(self.assets.vehicle_start)
         start.object.pos[:] = torch.tensor(self.assets.object_start)
@@ -256,20 +258,18 @@ class Simulator:
     # ------------------------------------------------------------------ commands
     def command_action(self, action) -> None:
         """Paper action a [N, 4] in [-1, 1] (clipped): speed, heading, climb, yaw rate (docs/spec.md section 4)."""
-        self._set_command("action", action, kworld.MODE_ACTION)
+        self._set_command("action", action, kc.MODE_ACTION)
 
     def command_velocity(self, velocity, yaw_rate=None) -> None:
         """Velocity controller set point: velocity [N, 3] m/s in the yaw frame, yaw_rate [N] rad/s."""
         velocity = per_env("velocity", self._as_tensor("velocity", velocity), self.num_envs, (3,))
         yaw_rate = torch.zeros(self.num_envs) if yaw_rate is None else yaw_rate
         yaw_rate = per_env("yaw_rate", self._as_tensor("yaw_rate", yaw_rate), self.num_envs, ())
-        self._set_command(
-            "velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kworld.MODE_VELOCITY
-        )
+        self._set_command("velocity", torch.cat([velocity, yaw_rate[:, None]], 1), kc.MODE_VELOCITY)
 
     def command_thrust(self, thrust) -> None:
         """Rotor thrust set points [N, 4] in N (clamped to the motor limits; the motor lag applies)."""
-        self._set_command("thrust", thrust, kworld.MODE_THRUST)
+        self._set_command("thrust", thrust, kc.MODE_THRUST)
 
     def _set_command(self, name: str, value, mode: int) -> None:
         value = per_env(name, self._as_tensor(name, value), self.num_envs, (4,))
@@ -301,7 +301,7 @@ class Simulator:
         key = (height, width)
         if key not in self._self_views:
             view = torch.empty(height, width, device=self.device, dtype=self.dtype)
-            self.world.render_self_view(view)
+            kcamera.render_self_view(self.world, view)
             self._self_views[key] = view
         return self._self_views[key]
 
@@ -337,12 +337,20 @@ class Simulator:
         if out is None:
             out = torch.empty(self.num_envs, 1, h, w, device=self.device, dtype=self.dtype)
         if camera_pose is None:
-            self.world.render_depth(
-                out.view(self.num_envs, h, w), self._no_camera_pose, 1, self._self_view(h, w)
+            kcamera.render_depth(
+                self.world,
+                out.view(self.num_envs, h, w),
+                self._no_camera_pose,
+                1,
+                self._self_view(h, w),
             )
         else:
-            self.world.render_depth(
-                out.view(self.num_envs, h, w), poses.contiguous(), 0, self._self_view(h, w)
+            kcamera.render_depth(
+                self.world,
+                out.view(self.num_envs, h, w),
+                poses.contiguous(),
+                0,
+                self._self_view(h, w),
             )
         return out
 

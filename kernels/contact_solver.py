@@ -125,7 +125,7 @@ class ContactSet:
         return inv_inertia, r
 
     @ti.func
-    def _prepare(self, i_b, bodies, dt, baumgarte, slop, max_speed):
+    def _prepare(self, i_b, bodies, solver: ti.template()):
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
             inv_mass_sum = self._inv_mass(m.a) + self._inv_mass(m.b)
@@ -139,7 +139,13 @@ class ContactSet:
                 pt.mass_n = 1.0 / law.row_mass_inverse(
                     inv_mass_sum, pt.rx_a, pt.ang_a, pt.rx_b, pt.ang_b
                 )
-                pt.bias = law.normal_bias(pt.depth, dt, baumgarte, slop, max_speed)
+                pt.bias = law.normal_bias(
+                    pt.depth,
+                    solver.substep,
+                    solver.baumgarte,
+                    solver.penetration_slop,
+                    solver.max_depenetration_speed,
+                )
                 pt.lam_n = 0.0
                 self.point[i_b, k] = pt
                 centre += pt.p
@@ -169,13 +175,13 @@ class ContactSet:
             self.manifold[i_b, j] = m
 
     @ti.func
-    def solve(self, i_b, bodies, dt, iterations: ti.template(), baumgarte, slop, max_speed):
+    def solve(self, i_b, bodies, solver: ti.template()):
         """Sequential impulses on the velocities of `bodies` (a bodies.Bodies value; returned
-        updated), restitution 0."""
-        self._prepare(i_b, bodies, dt, baumgarte, slop, max_speed)
+        updated), restitution 0; solver: a params.SolverParams (substep, sweeps, bias)."""
+        self._prepare(i_b, bodies, solver)
         zero = vec3(0.0, 0.0, 0.0)
         out = bodies
-        for _ in range(iterations):
+        for _ in range(solver.iterations):
             for j in range(self.num_manifolds[i_b]):
                 m = self.manifold[i_b, j]
                 a, b = m.a, m.b

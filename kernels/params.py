@@ -1,6 +1,49 @@
-"""The numbers a `World` is compiled with (SI units), built by `aerialpush` from assets/config."""
+"""The numbers a `World` is compiled with (SI units), built by `aerialpush` from assets/config.
 
+The groups that one kernel function reads together travel as one object (`ActionScale`,
+`ControllerGains`, `SolverParams`), passed to `ti.func`s as a `ti.template()`: their fields are
+compile-time constants, exactly as if each had been passed on its own.
+"""
+
+import math
 from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ActionScale:
+    """The paper's action mapping (eq. 1-4): a in [-1, 1]^4 -> yaw-frame velocity command."""
+
+    speed_xy: float  # m/s, at a_0 = 1
+    speed_z: float  # m/s, at |a_2| = 1
+    heading_max: float  # rad, at |a_1| = 1
+    yaw_rate_max: float  # rad/s, at |a_3| = 1
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains and tilt limit of the Lee velocity controller."""
+
+    k_vel: tuple[float, float, float]  # 1/s
+    k_rot: tuple[float, float, float]  # N m / rad
+    k_omega: tuple[float, float, float]  # N m s / rad
+    max_tilt: float  # rad
+
+    @property
+    def tan_max_tilt(self) -> float:
+        return math.tan(self.max_tilt)
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Time step and sequential-impulse contact solver settings."""
+
+    substep: float  # s
+    iterations: int  # solver sweeps per substep
+    baumgarte: float  # fraction of the penetration removed per substep
+    penetration_slop: float  # m, allowed resting penetration
+    max_depenetration_speed: float  # m/s, cap on the push-out velocity
+    contact_margin: float  # m, gaps below this become speculative contacts
+    max_contacts: int  # per env
 
 
 @dataclass(frozen=True)
@@ -31,14 +74,8 @@ class WorldParams:
     thrust_min: float  # N per rotor
     thrust_max: float  # N per rotor
     # controller and action
-    k_vel: tuple[float, float, float]  # 1/s
-    k_rot: tuple[float, float, float]  # N m / rad
-    k_omega: tuple[float, float, float]  # N m s / rad
-    max_tilt: float  # rad
-    speed_xy: float  # m/s
-    speed_z: float  # m/s
-    heading_max: float  # rad
-    yaw_rate_max: float  # rad/s
+    controller: ControllerGains
+    action: ActionScale
     # camera
     camera_position: tuple[float, float, float]  # m, in B
     camera_pitch_down: float  # rad
@@ -49,11 +86,5 @@ class WorldParams:
     mu_vehicle_object: float
     mu_vehicle_static: float
     mu_object_static: float
-    # solver
-    substep: float  # s
-    solver_iterations: int
-    baumgarte: float  # fraction of the penetration removed per substep
-    penetration_slop: float  # m, allowed resting penetration
-    max_depenetration_speed: float  # m/s, cap on the push-out velocity
-    contact_margin: float  # m, gaps below this become speculative contacts
-    max_contacts: int  # per env
+    # time step and contact solver
+    solver: SolverParams

@@ -6,13 +6,17 @@ from .geometry import mat3, vec3, vec4, vee, yaw_of
 
 
 @ti.func
-def action_to_velocity_command(action: vec4, speed_xy, speed_z, heading_max, yaw_rate_max) -> vec4:
-    """Paper eq. 1-4: a in [-1, 1]^4 (clipped) -> yaw-frame (v_x, v_y, v_z, w_z) (m/s, rad/s)."""
+def action_to_velocity_command(action: vec4, scale: ti.template()) -> vec4:
+    """Paper eq. 1-4: a in [-1, 1]^4 (clipped) -> yaw-frame (v_x, v_y, v_z, w_z) (m/s, rad/s);
+    scale: a params.ActionScale."""
     a = ti.min(ti.max(action, -1.0), 1.0)
-    speed = speed_xy * 0.5 * (a[0] + 1.0)
-    heading = heading_max * a[1]
+    speed = scale.speed_xy * 0.5 * (a[0] + 1.0)
+    heading = scale.heading_max * a[1]
     return vec4(
-        speed * ti.cos(heading), speed * ti.sin(heading), speed_z * a[2], yaw_rate_max * a[3]
+        speed * ti.cos(heading),
+        speed * ti.sin(heading),
+        scale.speed_z * a[2],
+        scale.yaw_rate_max * a[3],
     )
 
 
@@ -35,19 +39,19 @@ def lee_velocity_control(
     mass,
     gravity,
     inertia: vec3,
-    k_vel: vec3,
-    k_rot: vec3,
-    k_omega: vec3,
-    tan_max_tilt,
+    gains: ti.template(),
 ):
     """Geometric velocity controller on SE(3) (Lee et al.; Aerial Gym's velocity controller).
 
-    vel, vel_des in W (m/s); omega_body in B (rad/s); yaw_rate_des (rad/s). The desired acceleration
-    k_vel (v_d - v) plus gravity gives the force F = m (a_d + g e3), whose tilt is limited; the
-    collective thrust is F . b3 and the desired attitude has b3_d = F / |F| and the current
-    heading.
+    vel, vel_des in W (m/s); omega_body in B (rad/s); yaw_rate_des (rad/s); mass (kg), gravity
+    (m/s^2) and the principal inertia (kg m^2) of the vehicle; gains: a params.ControllerGains.
+    The desired acceleration k_vel (v_d - v) plus gravity gives the force F = m (a_d + g e3),
+    whose tilt is limited; the collective thrust is F . b3 and the desired attitude has
+    b3_d = F / |F| and the current heading.
     Returns (collective thrust N, body torque N m).
     """
+    k_vel, k_rot, k_omega = ti.Vector(gains.k_vel), ti.Vector(gains.k_rot), ti.Vector(gains.k_omega)
+    tan_max_tilt = gains.tan_max_tilt
     force = mass * (k_vel * (vel_des - vel) + vec3(0.0, 0.0, gravity))
     force[2] = ti.max(force[2], 0.2 * mass * gravity)
     horizontal = ti.sqrt(force[0] * force[0] + force[1] * force[1])

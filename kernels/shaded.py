@@ -3,8 +3,10 @@ plus the surface normal and a colour per hit, Lambert shading and a floor checke
 
 import taichi as ti
 
+from . import camera
+from .bodies import OBJECT, VEHICLE
+from .constants import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE
 from .geometry import mat3, vec3
-from .world import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE, OBJECT, VEHICLE
 
 LIGHT = (0.35, -0.45, 0.82)  # direction towards the light, W
 AMBIENT = 0.35
@@ -67,12 +69,12 @@ def render_shaded(
     height = out.shape[0]
     width = out.shape[1]
     for _ in range(1):
-        world.cache_camera(env, poses, 0)
+        camera.cache_camera(world, env, poses, 0)
     light = vec3(LIGHT).normalized()
-    pixel_size = world.pixel_size(height, width, tan_x)
+    pixel_size = camera.pixel_size(height, width, tan_x)
     for iy, ix in ti.ndrange(height, width):
-        ray = world.pixel_ray(iy, ix, pixel_size)
-        t, hit = world.cast(env, ray, 1)
+        ray = camera.pixel_ray(iy, ix, pixel_size)
+        t, hit = camera.cast(world, env, ray, 1)
         p = world.camera_origin[env] + t * (world.camera_rot[env] @ ray)
         normal = vec3(0.0, 0.0, 1.0)
         colour = vec3(0.75, 0.78, 0.82)  # walls

@@ -4,23 +4,56 @@ Run as a script in its own process (Taichi and torch each on one thread, so the 
 depend on the machine's core count):
 
     python tests/golden.py OUT.pt            # compute and save
-    python tests/golden.py --write           # rewrite tests/golden/golden.pt
+    python tests/golden.py --write           # write tests/golden/golden-<this machine>.pt
 
-`tests/test_golden.py` recomputes them and compares bit for bit with the committed file. A change
-that alters behaviour on purpose rewrites the file in the same commit and says why.
+Floating point results depend on the CPU: Taichi compiles for the host's instruction set and torch
+dispatches its kernels by it (an AVX2 and an AVX-512 machine round differently, and 200 steps of
+contact dynamics amplify one rounding step into millimetres). So goldens are kept per machine
+signature (`machine_signature()`). `tests/test_golden.py` recomputes them and compares bit for bit
+with this machine's file; on a machine without one it compares the early, not yet chaotic,
+quantities (`EARLY_KEYS`) with every recorded file within a tolerance. A change that alters
+behaviour on purpose rewrites the files in the same commit and says why.
 """
 
 from __future__ import annotations
 
+import platform
 import sys
 from pathlib import Path
 
 import torch
 
-GOLDEN = Path(__file__).parent / "golden" / "golden.pt"
+GOLDEN_DIR = Path(__file__).parent / "golden"
 FRICTIONS = (0.2, 0.4, 0.6, 0.8)
 ENV_STEPS = 200
+EARLY_STEP = 10  # env steps: the states here are compared across machines
 TRAIN_UPDATES = 12
+# keys compared across machines, with their absolute tolerance
+EARLY_KEYS = {
+    "alternating/raw_state_early": 1e-4,
+    "random/raw_state_early": 1e-4,
+    "train/first_losses": 1e-3,
+}
+
+
+def machine_signature() -> str:
+    """What the floating-point results depend on: CPU architecture, vendor, and the instruction
+    set torch dispatches to (which follows the one Taichi's LLVM compiles for), e.g.
+    'x86_64-AuthenticAMD-AVX2'."""
+    vendor = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("vendor_id", "CPU implementer")):
+                vendor = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    capability = torch.backends.cpu.get_cpu_capability()
+    return f"{platform.machine()}-{vendor}-{capability}".replace(" ", "_")
+
+
+def golden_path(signature: str | None = None) -> Path:
+    return GOLDEN_DIR / f"golden-{signature or machine_signature()}.pt"
 
 
 def env_goldens() -> dict[str, torch.Tensor]:
@@ -53,6 +86,8 @@ def env_goldens() -> dict[str, torch.Tensor]:
             rewards.append(obs["reward"].clone())
             if t % 50 == 49:
                 depths.append(obs["depth"].clone())
+            if t == EARLY_STEP - 1:
+                out[f"{task}/raw_state_early"] = env.sim.raw_state().clone()
         out[f"{task}/raw_state"] = env.sim.raw_state().clone()
         out[f"{task}/state_obs"] = obs["state"].clone()
         out[f"{task}/rewards"] = torch.stack(rewards)
@@ -90,6 +125,7 @@ def train_goldens() -> dict[str, torch.Tensor]:
             trainer.update_credit -= 1.0
     return {
         "train/losses": torch.tensor(rows[:TRAIN_UPDATES], dtype=torch.float64),
+        "train/first_losses": torch.tensor(rows[0], dtype=torch.float64),
         "train/actions": agent.act(trainer.obs, explore=False).clone(),
     }
 
@@ -104,7 +140,7 @@ def compute() -> dict[str, torch.Tensor]:
 
 def main(argv: list[str]) -> None:
     if argv == ["--write"]:
-        target = GOLDEN
+        target = golden_path()
         target.parent.mkdir(exist_ok=True)
     elif len(argv) == 1:
         target = Path(argv[0])

@@ -43,10 +43,10 @@ def vee(m):
 
 def lee_control(p, rot, vel, omega_b, vel_des, yaw_rate):
     m, g = p.vehicle_mass, p.gravity
-    force = m * (np.array(p.k_vel) * (vel_des - vel) + np.array([0, 0, g]))
+    force = m * (np.array(p.controller.k_vel) * (vel_des - vel) + np.array([0, 0, g]))
     force[2] = max(force[2], 0.2 * m * g)
     horizontal = math.hypot(force[0], force[1])
-    limit = force[2] * math.tan(p.max_tilt)
+    limit = force[2] * math.tan(p.controller.max_tilt)
     if horizontal > limit:
         force[:2] *= limit / horizontal
     thrust = max(force @ rot[:, 2], 0.0)
@@ -60,7 +60,9 @@ def lee_control(p, rot, vel, omega_b, vel_des, yaw_rate):
     e_w = omega_b - rot.T @ rot_d @ np.array([0, 0, yaw_rate])
     inertia = np.array(p.vehicle_inertia)
     torque = (
-        -np.array(p.k_rot) * e_r - np.array(p.k_omega) * e_w + np.cross(omega_b, inertia * omega_b)
+        -np.array(p.controller.k_rot) * e_r
+        - np.array(p.controller.k_omega) * e_w
+        + np.cross(omega_b, inertia * omega_b)
     )
     return thrust, torque
 
@@ -70,7 +72,7 @@ def substep(p, state, thrust, command, mu, contact_point, contact_depth):
     contact with the floor (normal +z) at contact_point (W) with contact_depth (m), friction mu.
     Returns the new (state, thrust)."""
     s = np.array(state, dtype=np.float64)
-    dt, g = p.substep, np.array([0, 0, -p.gravity])
+    dt, g = p.solver.substep, np.array([0, 0, -p.gravity])
     # vehicle: controller, motors, forces
     rot = quat_to_mat(s[0, 3:7])
     omega_b = rot.T @ s[0, 10:13]
@@ -109,9 +111,10 @@ def substep(p, state, thrust, command, mu, contact_point, contact_depth):
     tang = np.stack([t1, t2])
     mass_t = np.linalg.inv(tang @ k_mat @ tang.T)
     bias = 0.0
-    if contact_depth > p.penetration_slop:
+    if contact_depth > p.solver.penetration_slop:
         bias = min(
-            p.baumgarte * (contact_depth - p.penetration_slop) / dt, p.max_depenetration_speed
+            p.solver.baumgarte * (contact_depth - p.solver.penetration_slop) / dt,
+            p.solver.max_depenetration_speed,
         )
     elif contact_depth < 0:
         bias = contact_depth / dt
@@ -121,7 +124,7 @@ def substep(p, state, thrust, command, mu, contact_point, contact_depth):
         s[1, 7:10] += inv_m * impulse
         s[1, 10:13] += inv_i @ np.cross(r, impulse)
 
-    for _ in range(p.solver_iterations):
+    for _ in range(p.solver.iterations):
         v_rel = s[1, 7:10] + np.cross(s[1, 10:13], r)
         new_n = max(lam_n + mass_n * (bias - v_rel @ n), 0.0)
         apply((new_n - lam_n) * n)
