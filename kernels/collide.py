@@ -62,17 +62,13 @@ def _clip_to_rectangle(poly, count, half_u, half_v):
 
 
 @ti.func
-def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b: vec3, margin):
-    """Contacts between two boxes by the separating-axis test and face clipping.
-
-    The axis of least penetration among the 6 face normals and 9 edge cross products decides the
-    contact type. Face axis: the incident face of the other box is clipped against the reference
-    face's side planes, giving up to 8 points (4 for a box resting on a face). Edge axis: one point
-    between the two closest edges. Returns (count, points [8, 3], normal (b -> a), depths [8]).
-    """
-    points = ti.Matrix.zero(float, MAX_BOX_BOX, 3)
-    depths = ti.Vector.zero(float, MAX_BOX_BOX)
-    count = 0
+def separating_axis(
+    c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b: vec3, margin
+):
+    """The separating-axis test of two boxes: the axis of least penetration among the 6 face
+    normals and 9 edge cross products, with a preference for face axes. Returns (separated: any
+    axis separates by more than margin, kind: 0 face of a, 1 face of b, 2 edge-edge, i, j: the
+    axes' indices, axis: unit, pointing from a towards b, sep: the separation along it in m)."""
     d = c_b - c_a
     best_sep = -1e9
     best_kind = -1  # 0: face of a, 1: face of b, 2: edge-edge
@@ -126,6 +122,24 @@ def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b
                     best_i = i
                     best_j = j
                     best_axis = axis * (1.0 if proj >= 0.0 else -1.0)
+    return separated, best_kind, best_i, best_j, best_axis, best_sep
+
+
+@ti.func
+def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b: vec3, margin):
+    """Contacts between two boxes by the separating-axis test and face clipping.
+
+    The axis of least penetration among the 6 face normals and 9 edge cross products decides the
+    contact type. Face axis: the incident face of the other box is clipped against the reference
+    face's side planes, giving up to 8 points (4 for a box resting on a face). Edge axis: one point
+    between the two closest edges. Returns (count, points [8, 3], normal (b -> a), depths [8]).
+    """
+    points = ti.Matrix.zero(float, MAX_BOX_BOX, 3)
+    depths = ti.Vector.zero(float, MAX_BOX_BOX)
+    count = 0
+    separated, best_kind, best_i, best_j, best_axis, best_sep = separating_axis(
+        c_a, rot_a, half_a, c_b, rot_b, half_b, margin
+    )
     normal = -best_axis
     if not separated:
         if best_kind < 2:
