@@ -149,10 +149,9 @@ class CubeRollout:
                 out[t, i_b, 3 + c] = q[c]
 
     @ti.kernel
-    def seed(self, grad_out: ti.types.ndarray()):
-        """Adjoints of the states from grad_out [S + 1, N, 13]; the parameters' set to zero."""
+    def seed(self, g: ti.types.ndarray()):
+        """Adjoints of the states from g [S + 1, N, 13]; the parameters' set to zero."""
         for t, i_b in ti.ndrange(self.num_substeps + 1, self.num_envs):
-            g = grad_out
             self.pos.grad[t, i_b] = vec3(g[t, i_b, 0], g[t, i_b, 1], g[t, i_b, 2])
             self.quat.grad[t, i_b] = vec4(g[t, i_b, 3], g[t, i_b, 4], g[t, i_b, 5], g[t, i_b, 6])
             self.vel.grad[t, i_b] = vec3(g[t, i_b, 7], g[t, i_b, 8], g[t, i_b, 9])

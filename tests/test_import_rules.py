@@ -35,6 +35,7 @@ MODULE_LAYER = {
     "aerialpush.body_views": "simulator",
     "aerialpush.simulator": "simulator",
     "aerialpush.diff": "simulator",
+    "aerialpush.diff.cube": "simulator",
     "aerialpush.task": "task",
     "aerialpush.env": "task",
     "aerialpush.gym_vector": "task",

@@ -41,7 +41,8 @@ class _CubeRolloutFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, state, force, mu, mass, kernels: CubeRollout):
-        kernels.load(state.contiguous(), force.contiguous(), mu.contiguous(), mass.contiguous())
+        inputs = (x.detach().contiguous() for x in (state, force, mu, mass))
+        kernels.load(*inputs)
         for t in range(kernels.num_substeps):
             kernels.classify(t)
             kernels.substep(t)

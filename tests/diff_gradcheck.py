@@ -1,0 +1,148 @@
+"""Gradient checks of `aerialpush.diff.rollout_cube` in float64 (run in its own process, since
+Taichi's precision is fixed per process): reverse-mode gradients against central finite
+differences, the finite-difference directions batched as envs. Prints one JSON line.
+
+Scenarios (the derivative exists in both):
+- slide: a cube sliding at v0 on the table comes to rest; d(stopping distance)/d mu against
+  finite differences and against the closed form d(v0^2 / (2 mu g)) / d mu = -v0^2 / (2 mu^2 g).
+- push: a cube pushed from rest by a force above the static threshold mu m g; the gradient of
+  its final x + 0.3 y with respect to every substep's force, mu, the mass and the initial state,
+  along random directions.
+"""
+
+import json
+
+import torch
+
+from aerialpush.assets_io import load_assets, world_params
+from aerialpush.config import SimConfig
+from aerialpush.diff import rollout_cube
+
+EPS = 1e-6  # central differences (f64)
+SUBSTEP = 0.002  # s; the slide stops within 25 to 65 substeps, 1/n of the closed form's time
+DURATION = 0.45  # s; every SLIDE_MU has stopped by then
+V0 = 0.5  # m/s, launch speed of the slide
+SLIDE_MU = torch.tensor([0.2, 0.35, 0.5], dtype=torch.float64)
+PUSH_FORCE = 3.0  # N along x; static threshold mu m g = 1.47 N at PUSH_MU
+PUSH_MU = 0.3
+DIRECTIONS = 6  # random directions of the push check
+
+
+def _start(n: int, start: list[float]) -> torch.Tensor:
+    state = torch.zeros(n, 13, dtype=torch.float64)
+    state[:, :3] = torch.tensor(start, dtype=torch.float64)
+    state[:, 3] = 1.0
+    return state
+
+
+def _slide_inputs(steps: int, start: list[float]):
+    """A cube launched at V0 along x, for each of SLIDE_MU, plus and minus EPS."""
+    mu = torch.cat([SLIDE_MU, SLIDE_MU + EPS, SLIDE_MU - EPS])
+    state = _start(len(mu), start)
+    state[:, 7] = V0
+    return state, torch.zeros(steps, len(mu), 3, dtype=torch.float64), mu, None
+
+
+def _slide_report(traj, mu_grad, gravity: float) -> dict:
+    k = len(SLIDE_MU)
+    distance = (traj[-1, :, 0] - traj[0, :, 0]).detach()
+    ad = mu_grad[:k]
+    fd = (distance[k : 2 * k] - distance[2 * k :]) / (2 * EPS)
+    closed = -(V0**2) / (2 * SLIDE_MU**2 * gravity)
+    return {
+        "mu": SLIDE_MU.tolist(),
+        "distance": distance[:k].tolist(),
+        "distance_closed_form": (V0**2 / (2 * SLIDE_MU * gravity)).tolist(),
+        "ad": ad.tolist(),
+        "fd": fd.tolist(),
+        "closed_form": closed.tolist(),
+        "rel_err_fd": ((ad - fd).abs() / fd.abs()).max().item(),
+        "rel_err_closed_form": ((ad - closed).abs() / closed.abs()).max().item(),
+        "final_speed": traj[-1, :k, 7:10].detach().norm(dim=1).max().item(),
+    }
+
+
+def _push_directions(steps: int):
+    """Random directions in (force [S, 3], mu, mass, initial state [13])."""
+    generator = torch.Generator().manual_seed(0)
+    d_force = torch.randn(DIRECTIONS, steps, 3, generator=generator, dtype=torch.float64)
+    d_force[:, :, 2] *= 0.1  # keep the normal force small against gravity
+    d_mu = torch.randn(DIRECTIONS, generator=generator, dtype=torch.float64) * 0.1
+    d_mass = torch.randn(DIRECTIONS, generator=generator, dtype=torch.float64) * 0.1
+    d_state = torch.zeros(DIRECTIONS, 13, dtype=torch.float64)
+    d_state[:, 7:9] = torch.randn(DIRECTIONS, 2, generator=generator, dtype=torch.float64) * 0.1
+    d_state[:, 0:2] = torch.randn(DIRECTIONS, 2, generator=generator, dtype=torch.float64) * 0.01
+    return d_force, d_mu, d_mass, d_state
+
+
+def _push_inputs(steps: int, start: list[float], mass: float):
+    """A cube pushed from rest by PUSH_FORCE along x (and a small varying y force) at PUSH_MU:
+    the base env, then EPS and -EPS along each direction."""
+    d_force, d_mu, d_mass, d_state = _push_directions(steps)
+    base_force = torch.zeros(steps, 3, dtype=torch.float64)
+    base_force[:, 0] = PUSH_FORCE
+    base_force[:, 1] = 0.4 * torch.sin(torch.arange(steps, dtype=torch.float64) / 10)
+    signs = torch.cat([torch.zeros(1), torch.ones(DIRECTIONS), -torch.ones(DIRECTIONS)])
+    signs = signs.to(torch.float64) * EPS
+    index = torch.cat([torch.zeros(1, dtype=torch.long), torch.arange(DIRECTIONS).repeat(2)])
+    force = base_force[:, None, :] + (signs[:, None, None] * d_force[index]).transpose(0, 1)
+    mu = PUSH_MU + signs * d_mu[index]
+    masses = mass + signs * d_mass[index]
+    state = _start(len(signs), start) + signs[:, None] * d_state[index]
+    return state, force, mu, masses
+
+
+def _push_report(traj, grads, steps: int) -> dict:
+    state_grad, force_grad, mu_grad, mass_grad = grads
+    d_force, d_mu, d_mass, d_state = _push_directions(steps)
+    objective = (traj[-1, :, 0] + 0.3 * traj[-1, :, 1]).detach()
+    fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]) / (2 * EPS)
+    ad = (
+        (force_grad[:, 0][None] * d_force).sum((1, 2))
+        + mu_grad[0] * d_mu
+        + mass_grad[0] * d_mass
+        + (state_grad[0][None] * d_state).sum(1)
+    )
+    return {
+        "final_x": traj[-1, 0, 0].item(),
+        "grad_mu": mu_grad[0].item(),
+        "grad_mass": mass_grad[0].item(),
+        "grad_force_x_first": force_grad[0, 0, 0].item(),
+        "grad_force_x_last": force_grad[-1, 0, 0].item(),
+        "ad": ad.tolist(),
+        "fd": fd.tolist(),
+        "rel_err_fd": ((ad - fd).abs() / fd.abs().max()).max().item(),
+    }
+
+
+def main() -> None:
+    """Both scenarios as one batch of envs (one compilation of the kernels)."""
+    sim = SimConfig(precision="f64", cpu_threads=1, substep=SUBSTEP)
+    assets = load_assets()
+    params = world_params(assets, sim)
+    start = list(assets.object_start)
+    steps = round(DURATION / SUBSTEP)
+    slide = _slide_inputs(steps, start)
+    push = _push_inputs(steps, start, params.object_mass)
+    k = len(slide[2])
+    mass_slide = torch.full((k,), params.object_mass, dtype=torch.float64)
+    state = torch.cat([slide[0], push[0]]).requires_grad_(True)
+    force = torch.cat([slide[1], push[1]], 1).requires_grad_(True)
+    mu = torch.cat([slide[2], push[2]]).requires_grad_(True)
+    mass = torch.cat([mass_slide, push[3]]).requires_grad_(True)
+    traj = rollout_cube(state, force, mu, mass, sim=sim)
+    distance = traj[-1, :, 0] - traj[0, :, 0]
+    pushed = traj[-1, k, 0] + 0.3 * traj[-1, k, 1]
+    (distance[: len(SLIDE_MU)].sum() + pushed).backward()
+    grads = (state.grad[k:], force.grad[:, k:], mu.grad[k:], mass.grad[k:])
+    out = {
+        "substep": SUBSTEP,
+        "substeps": steps,
+        "slide": _slide_report(traj[:, :k], mu.grad[:k], params.gravity),
+        "push": _push_report(traj[:, k:], grads, steps),
+    }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

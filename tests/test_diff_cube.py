@@ -1,0 +1,101 @@
+"""`aerialpush.diff.rollout_cube`: the same trajectory as the forward simulator (float32, in this
+process) and gradients equal to finite differences and to the closed form (float64, in a
+subprocess: tests/diff_gradcheck.py)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+import aerialpush as ap
+from aerialpush.diff import rollout_cube
+
+HERE = Path(__file__).parent
+SUBSTEPS = 200
+MU = torch.tensor([0.3, 0.5, 0.2])
+FORCE = torch.tensor([[0.0, 0.0, 0.0], [3.0, 0.5, 0.0], [1.2, 0.0, 0.0]])  # N
+VELOCITY = torch.tensor([[0.6, 0.0, 0.0], [0.0, 0.0, 0.0], [0.3, 0.2, 0.0]])  # m/s
+
+
+@pytest.fixture(scope="module")
+def forward_run():
+    """(initial object state [3, 13], its state after SUBSTEPS forward substeps): the vehicle
+    hovers at its start, far from the object."""
+    sim = ap.Simulator(3)
+    sim.set_friction(MU)
+    sim.set_object_force(FORCE)
+    sim.set_state(object_vel=VELOCITY)
+    sim.command_velocity(torch.zeros(3, 3))
+    start = sim.raw_state()[:, 1].clone()
+    sim.step(SUBSTEPS)
+    return start, sim.raw_state()[:, 1].clone()
+
+
+def test_differentiable_rollout_matches_the_simulator(forward_run):
+    start, end = forward_run
+    traj = rollout_cube(start, FORCE[None].expand(SUBSTEPS, 3, 3), MU)
+    assert traj.shape == (SUBSTEPS + 1, 3, 13)
+    assert (traj[-1, :, :3] - end[:, :3]).abs().max() < 1e-5  # m, float32
+    assert (traj[-1, :, 7:10] - end[:, 7:10]).abs().max() < 1e-3  # m/s
+    assert (traj[-1, 1, :3] - start[1, :3]).norm() > 0.3  # the pushed cube did move
+
+
+def test_gradients_reach_every_input(forward_run):
+    start, _ = forward_run
+    state = start.clone().requires_grad_(True)
+    force = FORCE[None].repeat(SUBSTEPS, 1, 1).requires_grad_(True)
+    mu = MU.clone().requires_grad_(True)
+    mass = torch.full((3,), 0.5, requires_grad=True)
+    traj = rollout_cube(state, force, mu, mass)
+    traj[-1, :, 0].sum().backward()
+    for grad in (state.grad, force.grad, mu.grad, mass.grad):
+        assert torch.isfinite(grad).all()
+    assert mu.grad[1] < 0 and mass.grad[1] < 0  # more friction or mass: the push goes less far
+    assert force.grad[0, 1, 0] > force.grad[-1, 1, 0] > 0  # an early push counts for more
+
+
+def test_leaving_the_supported_contact_is_an_error(forward_run):
+    start, _ = forward_run
+    force = FORCE.clone()
+    force[2, 0] = 1.5  # slides off the table's edge within the rollout
+    with pytest.raises(ValueError, match=r"envs \[2\]"):
+        rollout_cube(start, force[None].expand(SUBSTEPS, 3, 3), MU)
+
+
+def test_a_later_rollout_of_the_same_shape_invalidates_the_earlier_graph(forward_run):
+    start, _ = forward_run
+    mu = MU.clone().requires_grad_(True)
+    first = rollout_cube(start, FORCE[None].expand(SUBSTEPS, 3, 3), mu)
+    rollout_cube(start, FORCE[None].expand(SUBSTEPS, 3, 3), MU)
+    with pytest.raises(RuntimeError, match="overwrote"):
+        first[-1, :, 0].sum().backward()
+
+
+@pytest.fixture(scope="module")
+def gradcheck() -> dict:
+    run = subprocess.run(
+        [sys.executable, str(HERE / "diff_gradcheck.py")],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def test_stopping_distance_gradient_against_finite_differences_and_closed_form(gradcheck):
+    slide = gradcheck["slide"]
+    assert slide["final_speed"] < 1e-3  # every cube has stopped
+    assert slide["rel_err_fd"] < 1e-6
+    # the discrete slide stops within n = v0 / (mu g dt) substeps: O(1/n) from the closed form
+    assert slide["rel_err_closed_form"] < 0.03
+
+
+def test_push_gradients_against_finite_differences(gradcheck):
+    push = gradcheck["push"]
+    assert push["final_x"] > -0.05  # moved over 0.2 m from its start at x = -0.25
+    assert push["rel_err_fd"] < 1e-6
+    assert push["grad_mu"] < 0 and push["grad_mass"] < 0
