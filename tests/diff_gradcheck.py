@@ -16,7 +16,7 @@ import torch
 
 from aerialpush.assets_io import load_assets, world_params
 from aerialpush.config import SimConfig
-from aerialpush.diff import rollout_cube
+from aerialpush.diff import rollout_cube, rollout_vehicle
 
 EPS = 1e-6  # central differences (f64)
 SUBSTEP = 0.002  # s; the slide stops within 25 to 65 substeps, 1/n of the closed form's time
@@ -25,7 +25,9 @@ V0 = 0.5  # m/s, launch speed of the slide
 SLIDE_MU = torch.tensor([0.2, 0.35, 0.5], dtype=torch.float64)
 PUSH_FORCE = 3.0  # N along x; static threshold mu m g = 1.47 N at PUSH_MU
 PUSH_MU = 0.3
-DIRECTIONS = 6  # random directions of the push check
+DIRECTIONS = 6  # random directions of the push and flight checks
+FLIGHT_SUBSTEPS = 100  # 0.5 s at the default substep
+FLIGHT_START = [-1.2, 0.5, 1.5]  # m, clear of the table and the room
 
 
 def _start(n: int, start: list[float]) -> torch.Tensor:
@@ -115,6 +117,44 @@ def _push_report(traj, grads, steps: int) -> dict:
     }
 
 
+def flight(sim: SimConfig, hover_thrust: float, mode: str) -> dict:
+    """Final x + 0.5 y + 0.3 z of the vehicle in free flight under a per-substep command
+    (velocity set points, or rotor thrusts), from hover at 1.5 m, along random directions in the
+    commands and the initial state."""
+    steps = FLIGHT_SUBSTEPS
+    generator = torch.Generator().manual_seed(1)
+    scale = 0.1 if mode == "velocity" else 0.05  # m/s (rad/s) or N
+    d_command = torch.randn(DIRECTIONS, steps, 4, generator=generator, dtype=torch.float64) * scale
+    d_state = torch.zeros(DIRECTIONS, 13, dtype=torch.float64)
+    d_state[:, 0:3] = torch.randn(DIRECTIONS, 3, generator=generator, dtype=torch.float64) * 0.01
+    d_state[:, 7:10] = torch.randn(DIRECTIONS, 3, generator=generator, dtype=torch.float64) * 0.1
+    d_state[:, 10:13] = torch.randn(DIRECTIONS, 3, generator=generator, dtype=torch.float64) * 0.1
+    base = torch.tensor([0.5, 0.2, 0.1, 0.3], dtype=torch.float64)
+    if mode == "thrust":
+        base = hover_thrust * torch.tensor([1.02, 1.0, 0.99, 1.01], dtype=torch.float64)
+    signs = torch.cat([torch.zeros(1), torch.ones(DIRECTIONS), -torch.ones(DIRECTIONS)])
+    signs = signs.to(torch.float64) * EPS
+    index = torch.cat([torch.zeros(1, dtype=torch.long), torch.arange(DIRECTIONS).repeat(2)])
+    command = base + (signs[:, None, None] * d_command[index]).transpose(0, 1)
+    state = _start(len(signs), FLIGHT_START) + signs[:, None] * d_state[index]
+    thrust = torch.full((len(signs), 4), hover_thrust, dtype=torch.float64)
+    command.requires_grad_(True)
+    state.requires_grad_(True)
+    states, _ = rollout_vehicle(state, thrust, command, mode, sim=sim)
+    objective = states[-1, :, 0] + 0.5 * states[-1, :, 1] + 0.3 * states[-1, :, 2]
+    objective[0].backward()
+    fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]).detach() / (2 * EPS)
+    ad = (command.grad[:, 0][None] * d_command).sum((1, 2)) + (state.grad[0][None] * d_state).sum(1)
+    return {
+        "mode": mode,
+        "displacement": (states[-1, 0, :3] - states[0, 0, :3]).tolist(),
+        "ad": ad.tolist(),
+        "fd": fd.tolist(),
+        "rel_err_fd": ((ad - fd).abs() / fd.abs().max()).max().item(),
+        "finite": bool(torch.isfinite(command.grad).all() and torch.isfinite(state.grad).all()),
+    }
+
+
 def main() -> None:
     """Both scenarios as one batch of envs (one compilation of the kernels)."""
     sim = SimConfig(precision="f64", cpu_threads=1, substep=SUBSTEP)
@@ -141,6 +181,11 @@ def main() -> None:
         "slide": _slide_report(traj[:, :k], mu.grad[:k], params.gravity),
         "push": _push_report(traj[:, k:], grads, steps),
     }
+    flight_sim = SimConfig(precision="f64", cpu_threads=1)
+    hover = world_params(assets, flight_sim)
+    hover_thrust = hover.vehicle_mass * hover.gravity / 4
+    out["flight_velocity"] = flight(flight_sim, hover_thrust, "velocity")
+    out["flight_thrust"] = flight(flight_sim, hover_thrust, "thrust")
     print(json.dumps(out))
 
 

@@ -36,6 +36,7 @@ MODULE_LAYER = {
     "aerialpush.simulator": "simulator",
     "aerialpush.diff": "simulator",
     "aerialpush.diff.cube": "simulator",
+    "aerialpush.diff.vehicle": "simulator",
     "aerialpush.task": "task",
     "aerialpush.env": "task",
     "aerialpush.gym_vector": "task",

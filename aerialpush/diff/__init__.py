@@ -4,6 +4,9 @@
 the table (no vehicle) and returns its [S + 1, N, 13] trajectory; `loss.backward()` gives the
 gradients with respect to the initial state, every substep's external force, the friction and the
 mass, through Taichi's reverse-mode kernels over time-indexed state (kernels/diff_cube.py).
+`rollout_vehicle(initial_state, rotor_thrust, command, mode)` simulates the vehicle in free flight
+(no contacts) and returns its states and rotor thrusts, differentiable in the initial state and
+every substep's command (kernels/diff_vehicle.py). Vehicle-object contact is not differentiable yet.
 
 What the gradient is where the dynamics is not smooth
 ----------------------------------------------------
@@ -35,5 +38,6 @@ laws, so the simulator's physics is unchanged unless smoothing is asked for.
 """
 
 from aerialpush.diff.cube import cube_rollout_kernels, rollout_cube
+from aerialpush.diff.vehicle import rollout_vehicle, vehicle_rollout_kernels
 
-__all__ = ["cube_rollout_kernels", "rollout_cube"]
+__all__ = ["cube_rollout_kernels", "rollout_cube", "rollout_vehicle", "vehicle_rollout_kernels"]

@@ -1,6 +1,6 @@
-"""`aerialpush.diff.rollout_cube`: the same trajectory as the forward simulator (float32, in this
-process) and gradients equal to finite differences and to the closed form (float64, in a
-subprocess: tests/diff_gradcheck.py)."""
+"""`aerialpush.diff`: the rollouts of the cube and of the vehicle in free flight give the forward
+simulator's trajectories (float32, in this process) and gradients equal to central finite
+differences and to the closed form (float64, in a subprocess: tests/diff_gradcheck.py)."""
 
 import json
 import subprocess
@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import aerialpush as ap
-from aerialpush.diff import rollout_cube
+from aerialpush.diff import rollout_cube, rollout_vehicle
 
 HERE = Path(__file__).parent
 SUBSTEPS = 200
@@ -99,3 +99,31 @@ def test_push_gradients_against_finite_differences(gradcheck):
     assert push["final_x"] > -0.05  # moved over 0.2 m from its start at x = -0.25
     assert push["rel_err_fd"] < 1e-6
     assert push["grad_mu"] < 0 and push["grad_mass"] < 0
+
+
+def test_free_flight_rollout_matches_the_simulator():
+    sim = ap.Simulator(2)
+    sim.set_state(vehicle_pos=torch.tensor([[-1.2, 0.5, 1.6], [-1.0, -0.8, 1.4]]))
+    command = torch.tensor([[0.5, 0.2, 0.1, 0.3], [-0.2, 0.4, -0.1, -0.2]])
+    sim.command_velocity(command[:, :3], yaw_rate=command[:, 3])
+    start, thrust = sim.raw_state()[:, 0].clone(), sim.state().rotor_thrust
+    sim.step(SUBSTEPS)
+    states, thrusts = rollout_vehicle(start, thrust, command[None].expand(SUBSTEPS, 2, 4))
+    assert states.shape == (SUBSTEPS + 1, 2, 13) and thrusts.shape == (SUBSTEPS + 1, 2, 4)
+    assert (states[-1, :, :3] - sim.raw_state()[:, 0, :3]).abs().max() < 1e-5  # m, float32
+    assert (thrusts[-1] - sim.state().rotor_thrust).abs().max() < 1e-4  # N
+
+
+def test_free_flight_near_the_table_is_an_error():
+    start = torch.zeros(1, 13)
+    start[0, :3] = torch.tensor([0.0, 0.0, 0.9])  # above the table, within contact range
+    start[0, 3] = 1.0
+    with pytest.raises(ValueError, match="contact range"):
+        rollout_vehicle(start, torch.full((1, 4), 2.45), torch.zeros(5, 1, 4))
+
+
+@pytest.mark.parametrize("mode", ["velocity", "thrust"])
+def test_free_flight_gradients_against_finite_differences(gradcheck, mode):
+    flight = gradcheck[f"flight_{mode}"]
+    assert flight["finite"]
+    assert flight["rel_err_fd"] < 1e-6
