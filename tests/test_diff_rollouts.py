@@ -127,3 +127,32 @@ def test_free_flight_gradients_against_finite_differences(gradcheck, mode):
     flight = gradcheck[f"flight_{mode}"]
     assert flight["finite"]
     assert flight["rel_err_fd"] < 1e-6
+
+
+def test_gradients_are_finite_over_random_rollouts_with_contacts():
+    """1,000 cubes: dropped from up to 1 cm (contact onset) or resting, tilted up to 0.03 rad,
+    yawed, spinning, sliding and pushed, on random friction and mass."""
+    generator = torch.Generator().manual_seed(0)
+    n, steps = 1000, 40
+
+    def uniform(*shape, lo=-1.0, hi=1.0):
+        return lo + (hi - lo) * torch.rand(*shape, generator=generator)
+
+    state = torch.zeros(n, 13)
+    state[:, 0] = uniform(n) * 0.15
+    state[:, 1] = uniform(n) * 0.05
+    state[:, 2] = uniform(n, lo=0.7998, hi=0.81)
+    state[:, 3] = 1.0
+    state[:, 4:7] = uniform(n, 3) * torch.tensor([0.015, 0.015, 0.5])  # half angles (rad)
+    state[:, 7:9] = uniform(n, 2) * 0.3
+    state[:, 10:13] = uniform(n, 3) * 0.5
+    force = torch.zeros(steps, n, 3)
+    force[:, :, :2] = uniform(1, n, 2) * 1.5
+    inputs = [state, force, uniform(n, lo=0.05, hi=1.0), uniform(n, lo=0.3, hi=0.8)]
+    for x in inputs:
+        x.requires_grad_(True)
+    traj = rollout_cube(*inputs)
+    (traj[-1, :, :3].sum() + traj[-1, :, 7:10].sum()).backward()
+    assert (traj[-1, :, 2] < 0.8005).float().mean() > 0.9  # they landed or stayed on the table
+    for x in inputs:
+        assert torch.isfinite(x.grad).all()
