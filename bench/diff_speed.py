@@ -1,0 +1,86 @@
+"""Cost of the differentiable cube rollout: forward, backward, and `Simulator.step` for comparison.
+
+1 s (200 substeps of 5 ms) of N cubes sliding under a push, float32; the backward pass runs
+Taichi's reverse-mode kernel of every substep. Warm (the first call compiles and is reported on
+its own). The field memory of the time-indexed state is reported (the process's peak RSS, too).
+Writes bench/results/diff_speed.json.
+
+    python bench/diff_speed.py [--envs 256] [--substeps 200] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+import aerialpush as ap
+from aerialpush.diff import rollout_cube
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", type=int, default=256)
+    parser.add_argument("--substeps", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    n, s = args.envs, args.substeps
+    sim = ap.Simulator(n)
+    start = sim.start_state()[1].repeat(n, 1)
+    start[:, 7] = 0.3
+    mu = torch.full((n,), 0.3, requires_grad=True)
+    force = torch.zeros(s, n, 3)
+    force[:, :, 0] = 1.0
+    force.requires_grad_(True)
+    forward, backward = [], []
+    for _ in range(args.repeats + 1):
+        t0 = time.perf_counter()
+        traj = rollout_cube(start, force, mu)
+        t1 = time.perf_counter()
+        traj[-1, :, 0].sum().backward()
+        t2 = time.perf_counter()
+        forward.append(t1 - t0)
+        backward.append(t2 - t1)
+    sim.set_state(object_vel=torch.tensor([0.3, 0.0, 0.0]))
+    sim.set_object_force(torch.tensor([1.0, 0.0, 0.0]))
+    sim.set_friction(0.3)
+    sim.step(1)
+    steps = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        sim.step(s)
+        sim.raw_state()
+        steps.append(time.perf_counter() - t0)
+    fwd, bwd, step = (statistics.median(x) for x in (forward[1:], backward[1:], steps))
+    # pos, vel, omega (3), quat (4) per substep and env, and their adjoints; f32
+    state_bytes = 2 * (s + 1) * n * 13 * 4
+    result = {
+        "envs": n,
+        "substeps": s,
+        "forward_s": fwd,
+        "backward_s": bwd,
+        "backward_over_forward": bwd / fwd,
+        "simulator_step_s": step,
+        "backward_over_simulator_step": bwd / step,
+        "first_call_s (compiles)": {"forward": forward[0], "backward": backward[0]},
+        "state_field_bytes": state_bytes,
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        "load_average": os.getloadavg(),
+    }
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "diff_speed.json").write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
