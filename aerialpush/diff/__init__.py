@@ -13,7 +13,7 @@ What the gradient is where the dynamics is not smooth
 The gradient is that of the discrete simulator (4 Gauss-Seidel sweeps per substep, as in the
 forward solver), taken with the contact topology of each substep held fixed: which points box_box
 produced, of which kind, in which order. Between topology changes the discrete map is piecewise
-smooth and the gradient is exact (it matches central finite differences; tests/test_diff_cube.py).
+smooth and the gradient is exact (it matches central finite differences; tests/test_diff_rollouts.py).
 
 - Stick / slip: the friction impulse is the Coulomb-disc projection of the sticking impulse.
   While sliding (the unprojected impulse outside the disc) it is mu * lambda_n along the slip
