@@ -46,6 +46,7 @@ MODULE_LAYER = {
     "aerialpush.sweep": "run",
     "aerialpush.video": "run",
     "aerialpush.trainer": "run",
+    "aerialpush.ppo_trainer": "run",
     "aerialpush.training_run": "run",
     "aerialpush.schedule": "run",
     "aerialpush.train": "run",

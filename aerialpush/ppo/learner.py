@@ -140,7 +140,7 @@ class PPO:
             {
                 "ppo/minibatch_steps": float(count),
                 "ppo/explained_variance": float(explained),
-                "ppo/action_std": float(self.model.log_std.exp().mean()),
+                "ppo/action_std": float(self.model.log_std.detach().exp().mean()),
                 "ppo/reward_scale": float((self.reward_scaler.stats.var + 1e-8).sqrt()),
             }
         )
