@@ -57,6 +57,7 @@ def _parse_prefill(text: str) -> tuple[str, int]:
 @app.command()
 def train(
     preset: str = typer.Option("cpu", help="debug | cpu | paper"),
+    algo: str = typer.Option(None, help="dreamer (DreamerV3, the default) | ppo (state only)"),
     task: str = typer.Option(None, help="alternating | random (default: the preset's)"),
     envs: int = typer.Option(None, help="parallel envs (default: the preset's)"),
     steps: int = typer.Option(None, help="env steps to train for, summed over envs"),
@@ -71,7 +72,7 @@ def train(
     set_: list[str] = typer.Option(None, "--set", help="override any config field: key=value"),
     resume: bool = typer.Option(False, help="continue the run in --logdir from its checkpoint"),
 ) -> None:
-    """Train DreamerV3 on the push task; metrics, checkpoints and config land in --logdir."""
+    """Train DreamerV3 (or PPO) on the push task; metrics, checkpoints and config land in --logdir."""
     import dataclasses
 
     from aerialpush.checkpoint import LATEST, CheckpointError
@@ -85,8 +86,12 @@ def train(
             if not (logdir / LATEST).is_file():
                 raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
             config = load_run_config(logdir)
+            if algo is not None and algo != config.algo:
+                raise ValueError(f"--resume: the run in {logdir} trains {config.algo}, not {algo}")
         else:
-            config = preset_config(preset)
+            config = preset_config(preset, algo or "dreamer")
+        if prefill is not None and config.algo != "dreamer":
+            raise ValueError("--prefill seeds DreamerV3's replay; PPO has none")
         env_changes = {}
         if task is not None:
             env_changes["task"] = task

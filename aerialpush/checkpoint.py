@@ -73,17 +73,23 @@ def load_checkpoint(path: Path, map_location: str = "cpu") -> dict:
 
 
 def load_agent(path: Path, device: str = "cpu"):
-    """(Dreamer with the checkpoint's weights, its TrainConfig) from a checkpoint file or run
-    directory."""
+    """(the agent with the checkpoint's weights, its TrainConfig) from a checkpoint file or run
+    directory: a Dreamer, or a PPO learner for `config.algo == "ppo"`; either has
+    `recurrent_actor(num_envs).act(obs, explore)`."""
     from aerialpush.agent.dreamer import Dreamer
     from aerialpush.config_io import from_dict
+    from aerialpush.ppo.learner import PPO
     from aerialpush.train_config import TrainConfig
 
     payload = load_checkpoint(path, map_location=device)
     try:
         config = from_dict(TrainConfig, payload["config"])
         obs_space = space_from_json(payload["obs_space"])
-        agent = Dreamer(obs_space, int(payload["action_dim"]), 1, config.agent, device)
+        action_dim = int(payload["action_dim"])
+        if config.algo == "ppo":
+            agent = PPO(obs_space, action_dim, 1, config.ppo, device)
+        else:
+            agent = Dreamer(obs_space, action_dim, 1, config.agent, device)
         agent.load_state_dict(payload["agent"], optimizers=False)
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{str(path)!r} is a damaged checkpoint ({e})") from None

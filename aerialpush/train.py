@@ -1,9 +1,11 @@
-"""`aerialpush train`: a DreamerV3 agent on the push task, with replay prefill, periodic
-evaluation, metrics (JSONL + TensorBoard), atomic checkpoints, resume and a clean Ctrl-C.
+"""`aerialpush train`: a DreamerV3 agent (or, with `config.algo == "ppo"`, a PPO learner) on
+the push task, with replay prefill (DreamerV3), periodic evaluation, metrics (JSONL +
+TensorBoard), atomic checkpoints, resume and a clean Ctrl-C.
 
 A run directory holds `config.json` (the resolved TrainConfig), `metrics.jsonl`, TensorBoard
-events, `latest.pt` (agent + optimisers + counters), `replay.pt` (the replay, for --resume) and
-`snapshots/step_<env steps>.pt` (the policy at each evaluation, weights only).
+events, `latest.pt` (agent + optimisers + normaliser statistics + counters), `replay.pt`
+(DreamerV3's replay, for --resume) and `snapshots/step_<env steps>.pt` (the policy at each
+evaluation, weights only).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from aerialpush.config_io import from_dict, to_dict
 from aerialpush.env import PushEnv
 from aerialpush.evaluate import EvalConfig, evaluate_task
 from aerialpush.policies import AgentPolicy, ScriptedPolicy
+from aerialpush.ppo.learner import PPO
 from aerialpush.run_log import RunLog
 from aerialpush.schedule import Clock, Every
 from aerialpush.snapshot_selection import SNAPSHOTS
@@ -58,7 +61,7 @@ class ScriptedPrefill:
 
 
 def evaluate_agent(
-    agent: Dreamer, config: TrainConfig, envs: dict | None = None
+    agent: Dreamer | PPO, config: TrainConfig, envs: dict | None = None
 ) -> dict[str, float]:
     """Greedy policy on both tasks at config.eval_frictions: mean goals per episode. envs: a
     cache of evaluation envs reused across calls (see evaluate_task)."""
@@ -214,7 +217,7 @@ def train(
         echo(f"resumed at {run.counters.env_steps} env steps, {run.counters.updates} updates")
     write_json_atomic(logdir / "config.json", to_dict(config))
     log = RunLog(logdir)
-    if run.counters.env_steps < config.prefill_steps:
+    if config.algo == "dreamer" and run.counters.env_steps < config.prefill_steps:
         prefill(run, log, echo)
 
     budget = config.hours * 3600.0 - run.counters.seconds if config.hours else math.inf

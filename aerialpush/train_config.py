@@ -1,5 +1,6 @@
 """`TrainConfig`: everything a training run needs (env, agent, loop, logging, evaluation), and
-the named presets `debug`, `cpu` (the default) and `paper`.
+the named presets `debug`, `cpu` (the default) and `paper`, for DreamerV3 (the default
+algorithm) or PPO (`preset(name, algo="ppo")`: the preset's block, then its PPO block).
 
 Step counts are env steps summed over the batched envs (16 envs x 1 step = 16 env steps).
 """
@@ -12,15 +13,19 @@ from dataclasses import dataclass, field
 from aerialpush.agent.dreamer import DreamerConfig
 from aerialpush.config import EnvConfig
 from aerialpush.config_io import apply_overrides
+from aerialpush.ppo.config import PPOConfig
 
 PREFILL_POLICIES = ("random", "scripted")
+ALGOS = ("dreamer", "ppo")
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     preset: str = "cpu"
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=16, depth=False))
+    algo: str = "dreamer"  # "dreamer" (DreamerV3, `agent`) | "ppo" (state only, `ppo`)
     agent: DreamerConfig = field(default_factory=DreamerConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
     seed: int = 0  # torch, replay sampling and env seed
     steps: int = 1_000_000  # env steps to train for (prefill included)
     hours: float = 0.0  # wall-clock budget in hours; 0 = no limit
@@ -44,6 +49,10 @@ class TrainConfig:
     checkpoint_every: float = 600.0  # s between checkpoints (one is also written at the end)
 
     def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {self.algo!r}")
+        if self.algo == "ppo" and self.env.depth:
+            raise ValueError("PPO is state only: set env.depth=false")
         if self.prefill_policy not in PREFILL_POLICIES:
             raise ValueError(
                 f"prefill policy must be one of {', '.join(PREFILL_POLICIES)}, "
@@ -145,12 +154,47 @@ PRESET_BLOCKS: dict[str, tuple[str, ...]] = {
     ),
 }
 
+# PPO on top of each preset: many envs, state only, no replay prefill; evaluation by env steps
+# is spaced for the larger batch (1,024 envs x 1 step = 1,024 env steps)
+PPO_BLOCKS: dict[str, tuple[str, ...]] = {
+    "debug": (
+        "algo=ppo",
+        "env.num_envs=8",
+        "ppo.rollout_steps=8",
+        "ppo.hidden=[32, 32]",
+        "prefill_steps=0",
+        "steps=256",
+    ),
+    "cpu": (
+        "algo=ppo",
+        "env.num_envs=1024",
+        "env.depth=false",
+        "prefill_steps=0",
+        "steps=1000000000",  # bounded by the preset's hours
+        "eval_every=2000000",
+    ),
+    "paper": (
+        "algo=ppo",
+        "env.num_envs=4096",
+        "env.depth=false",
+        "prefill_steps=0",
+        "steps=1000000000",
+        "hours=2.0",
+        "eval_every=10000000",
+    ),
+}
+
 PRESETS: dict[str, TrainConfig] = {
     name: apply_overrides(TrainConfig(preset=name), block) for name, block in PRESET_BLOCKS.items()
 }
 
 
-def preset(name: str) -> TrainConfig:
+def preset(name: str, algo: str = "dreamer") -> TrainConfig:
+    """The named preset for `algo` ("dreamer" or "ppo")."""
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
+    if algo == "ppo":
+        return apply_overrides(PRESETS[name], PPO_BLOCKS[name])
     return PRESETS[name]

@@ -1,7 +1,9 @@
 """`build_run(config)`: everything a training run is made of (env, agent, replay, loop), built
 in one place for `aerialpush train`, the speed benchmark and the tests, and saved or resumed as
-one: `run.save(path)` writes a checkpoint (and the replay beside it), `run.resume(logdir)`
-loads them back.
+one: `run.save(path)` writes a checkpoint (and, for DreamerV3, the replay beside it),
+`run.resume(logdir)` loads them back. With `config.algo == "ppo"` the agent is a `PPO` learner
+and the loop a `PPOTrainer` (no replay; the checkpoint's agent holds the networks, the optimiser
+and the normaliser statistics).
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from aerialpush.atomic_io import write_atomic
 from aerialpush.checkpoint import LATEST, load_checkpoint, save_checkpoint, space_to_json
 from aerialpush.config_io import to_dict
 from aerialpush.env import PushEnv
+from aerialpush.ppo.learner import PPO
+from aerialpush.ppo_trainer import PPOTrainer
 from aerialpush.train_config import TrainConfig
 from aerialpush.trainer import Counters, Trainer
 
@@ -38,13 +42,13 @@ class TrainingRun:
 
     config: TrainConfig
     env: PushEnv
-    agent: Dreamer
-    trainer: Trainer
+    agent: Dreamer | PPO
+    trainer: Trainer | PPOTrainer
     generator: torch.Generator  # replay sampling and the prefill's random actions
 
     @property
-    def replay(self) -> SequenceReplay:
-        return self.trainer.replay
+    def replay(self) -> SequenceReplay | None:
+        return getattr(self.trainer, "replay", None)
 
     @property
     def counters(self) -> Counters:
@@ -55,11 +59,11 @@ class TrainingRun:
         the optimisers and writes the replay beside it (`replay.pt`), for --resume; otherwise
         it is a weights-only policy snapshot."""
         state = self.agent.state_dict()
-        if full:
+        if full and self.replay is not None:
             buffer = io.BytesIO()
             torch.save(self.replay.state_dict(), buffer)
             write_atomic(Path(path).parent / REPLAY, buffer.getvalue())
-        else:
+        elif not full:
             state = {k: v for k, v in state.items() if not k.endswith("_opt")}
         save_checkpoint(
             Path(path),
@@ -76,7 +80,7 @@ class TrainingRun:
         self.agent.load_state_dict(payload["agent"])
         self.trainer.counters = Counters(**payload["counters"])
         replay_file = Path(logdir) / REPLAY
-        if replay_file.is_file():
+        if self.replay is not None and replay_file.is_file():
             self.replay.load_state_dict(torch.load(replay_file, weights_only=True))
 
 
@@ -86,6 +90,12 @@ def build_run(config: TrainConfig) -> TrainingRun:
     if config.torch_threads > 0:
         torch.set_num_threads(config.torch_threads)
     env = PushEnv(config.env.replace(seed=config.seed))
+    generator = torch.Generator().manual_seed(config.seed)
+    if config.algo == "ppo":
+        learner = PPO(
+            env.obs_space, env.action_dim, env.num_envs, config.ppo, config.device, config.seed
+        )
+        return TrainingRun(config, env, learner, PPOTrainer(env, learner), generator)
     agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config.agent, config.device)
     replay = SequenceReplay(
         replay_spec(env.obs_space),
@@ -93,7 +103,6 @@ def build_run(config: TrainConfig) -> TrainingRun:
         env.num_envs,
         capacity=config.replay_capacity // env.num_envs,
     )
-    generator = torch.Generator().manual_seed(config.seed)
     trainer = Trainer(
         env, agent, replay, config.batch, config.seq_len, config.train_every, generator
     )
