@@ -166,17 +166,17 @@ PPO_BLOCKS: dict[str, tuple[str, ...]] = {
         "steps=256",
     ),
     "cpu": (
-        "algo=ppo",
         "env.num_envs=1024",
         "env.depth=false",
+        "algo=ppo",  # after env.depth=false: a PPO config with depth is rejected
         "prefill_steps=0",
         "steps=1000000000",  # bounded by the preset's hours
         "eval_every=2000000",
     ),
     "paper": (
-        "algo=ppo",
         "env.num_envs=4096",
         "env.depth=false",
+        "algo=ppo",
         "prefill_steps=0",
         "steps=1000000000",
         "hours=2.0",
