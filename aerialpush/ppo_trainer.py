@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable
 
 from aerialpush.ppo.learner import PPO
-from aerialpush.trainer import Counters, EpisodeStats
+from aerialpush.trainer import Counters, EpisodeStats, MetricMeans
 
 
 class PPOTrainer:
@@ -23,7 +23,7 @@ class PPOTrainer:
         self.counters = Counters()
         self.stats = EpisodeStats(env.num_envs)
         self.obs = {k: v.cpu() for k, v in env.reset().items()}
-        self._metric_sums: dict[str, tuple[float, int]] = {}  # since the last pop_metrics
+        self._metric_means = MetricMeans()  # since the last pop_metrics
 
     def collect(self) -> None:
         """One env step for every env; an update inside when it completes a rollout."""
@@ -31,10 +31,7 @@ class PPOTrainer:
         action = self.agent.observe(self.obs)
         if self.agent.updates != updates:
             self.counters.updates += 1
-            for key, value in self.agent.last_metrics.items():
-                if math.isfinite(value):
-                    total, count = self._metric_sums.get(key, (0.0, 0))
-                    self._metric_sums[key] = (total + value, count + 1)
+            self._metric_means.add(self.agent.last_metrics)
         self.obs = {k: v.cpu() for k, v in self.env.step(action).items()}
         self.stats.record(self.obs)
         self.counters.env_steps += self.env.num_envs
@@ -42,9 +39,7 @@ class PPOTrainer:
 
     def pop_metrics(self) -> dict[str, float]:
         """Each update metric averaged over the updates since the last call."""
-        means = {key: total / count for key, (total, count) in self._metric_sums.items()}
-        self._metric_sums = {}
-        return means
+        return self._metric_means.pop()
 
     def run(
         self,

@@ -21,6 +21,26 @@ from aerialpush.agent.replay import SequenceReplay
 ActionSource = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
 
+class MetricMeans:
+    """Per-key running sums of update metrics; `pop()` returns each finite metric averaged over
+    the updates that reported it since the last pop (a metric only some updates report is
+    averaged over those)."""
+
+    def __init__(self):
+        self._sums: dict[str, tuple[float, int]] = {}
+
+    def add(self, metrics: dict[str, float]) -> None:
+        for key, value in metrics.items():
+            if math.isfinite(value):
+                total, count = self._sums.get(key, (0.0, 0))
+                self._sums[key] = (total + value, count + 1)
+
+    def pop(self) -> dict[str, float]:
+        means = {key: total / count for key, (total, count) in self._sums.items()}
+        self._sums = {}
+        return means
+
+
 @dataclass
 class Counters:
     """Progress of a run; saved in every checkpoint."""
@@ -97,7 +117,7 @@ class Trainer:
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
         self.last_metrics: dict[str, float] = {}
-        self._metric_sums: dict[str, tuple[float, int]] = {}  # since the last pop_metrics
+        self._metric_means = MetricMeans()  # since the last pop_metrics
 
     def collect(self, source: ActionSource | None = None) -> None:
         """Store the current observation, act (with the agent unless `source` is given), step."""
@@ -127,19 +147,14 @@ class Trainer:
     def update(self) -> dict[str, float]:
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)
         self.last_metrics = self.agent.train_step(batch)
-        for key, value in self.last_metrics.items():
-            if math.isfinite(value):
-                total, count = self._metric_sums.get(key, (0.0, 0))
-                self._metric_sums[key] = (total + value, count + 1)
+        self._metric_means.add(self.last_metrics)
         self.counters.updates += 1
         return self.last_metrics
 
     def pop_metrics(self) -> dict[str, float]:
         """Each update metric averaged over the updates since the last call (a metric that only
         some batches report, such as the reward head at completion steps, over those)."""
-        means = {key: total / count for key, (total, count) in self._metric_sums.items()}
-        self._metric_sums = {}
-        return means
+        return self._metric_means.pop()
 
     def run(
         self,
