@@ -19,6 +19,7 @@ from aerialpush.config import (
 
 TASK_HELP = f"{' | '.join(TASKS)} (repeatable; default all)"
 MU_RANGE = f"[{FRICTION_MIN:g}, {FRICTION_MAX:g}]"
+RAY_HELP = "run on Ray: auto (the running cluster), local (start one here) or HOST:PORT"
 
 app = typer.Typer(
     help="Aerial non-prehensile pushing: simulate, train, evaluate, render.",
@@ -71,8 +72,14 @@ def train(
     ),
     set_: list[str] = typer.Option(None, "--set", help="override any config field: key=value"),
     resume: bool = typer.Option(False, help="continue the run in --logdir from its checkpoint"),
+    seeds: str = typer.Option(None, help="comma list: one run per seed in <logdir>/seed<k>"),
+    ray: str = typer.Option(None, "--ray", help=RAY_HELP + " (one task per --seeds run)"),
+    cpus_per_run: int = typer.Option(1, help="with --ray: CPUs (torch and Taichi threads) per run"),
+    gpus_per_run: float = typer.Option(None, help="with --ray: GPUs per run (default 1 on cuda)"),
 ) -> None:
-    """Train DreamerV3 (or PPO) on the push task; metrics, checkpoints and config land in --logdir."""
+    """Train DreamerV3 (or PPO) on the push task; metrics, checkpoints and config land in --logdir.
+
+    With --seeds, one run per seed in <logdir>/seed<k> (in turn here, or as Ray tasks with --ray)."""
     import dataclasses
 
     from aerialpush.checkpoint import LATEST, CheckpointError
@@ -81,13 +88,13 @@ def train(
     from aerialpush.train import train as run_training
     from aerialpush.train_config import preset as preset_config
 
-    try:
-        if resume:
-            if not (logdir / LATEST).is_file():
-                raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
-            config = load_run_config(logdir)
+    def make_config(resume_dir: Path | None, run_seed: int | None):
+        if resume_dir is not None:
+            config = load_run_config(resume_dir)
             if algo is not None and algo != config.algo:
-                raise ValueError(f"--resume: the run in {logdir} trains {config.algo}, not {algo}")
+                raise ValueError(
+                    f"--resume: the run in {resume_dir} trains {config.algo}, not {algo}"
+                )
         else:
             config = preset_config(preset, algo or "dreamer")
         if prefill is not None and config.algo != "dreamer":
@@ -104,18 +111,66 @@ def train(
         changes = {}
         if env_changes:
             changes["env"] = config.env.replace(**env_changes)
-        for name, value in (("steps", steps), ("hours", hours), ("seed", seed), ("device", device)):
+        chosen_seed = seed if run_seed is None else run_seed
+        for name, value in (
+            ("steps", steps),
+            ("hours", hours),
+            ("seed", chosen_seed),
+            ("device", device),
+        ):
             if value is not None:
                 changes[name] = value
         if prefill is not None:
             changes["prefill_policy"], changes["prefill_steps"] = _parse_prefill(prefill)
-        config = apply_overrides(config.replace(**changes), set_ or [])
+        return apply_overrides(config.replace(**changes), set_ or [])
+
+    try:
         if logdir.exists() and not logdir.is_dir():
             raise ValueError(f"--logdir {logdir} exists and is not a directory")
-        if not resume and (logdir / LATEST).exists():
-            raise ValueError(f"{logdir} already holds a run; pass --resume or another --logdir")
+        if seeds is not None or ray is not None:
+            from aerialpush.seed_runs import parse_seeds, plan_seed_runs
+
+            if seeds is None:
+                raise ValueError("--ray trains one run per seed: give --seeds (e.g. --seeds 0,1)")
+            if seed is not None:
+                raise ValueError("give either --seed or --seeds, not both")
+            runs = plan_seed_runs(parse_seeds(seeds), logdir, resume, make_config)
+            if ray is not None:
+                from aerialpush.ray_cluster import check_address, require_ray
+
+                require_ray()
+                check_address(ray)
+                if cpus_per_run < 1:
+                    raise ValueError(f"--cpus-per-run must be >= 1, got {cpus_per_run}")
+        else:
+            if resume and not (logdir / LATEST).is_file():
+                raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
+            config = make_config(logdir if resume else None, None)
+            if not resume and (logdir / LATEST).exists():
+                raise ValueError(f"{logdir} already holds a run; pass --resume or another --logdir")
     except (ValueError, CheckpointError) as e:
         _fail(str(e))
+    if seeds is not None:
+        from aerialpush.ray_cluster import RayUnavailable, connected
+        from aerialpush.ray_train import train_on_ray
+        from aerialpush.seed_runs import train_in_turn
+
+        try:
+            if ray is None:
+                summaries = train_in_turn(runs, resume, sys.stderr.isatty(), typer.echo)
+            else:
+                with connected(ray):
+                    results = train_on_ray(runs, resume, cpus_per_run, gpus_per_run, typer.echo)
+                summaries = [r["summary"] for r in results]
+        except RayUnavailable as e:
+            _fail(str(e))
+        for run, summary in zip(runs, summaries, strict=True):
+            c = summary["counters"]
+            typer.echo(
+                f"seed {run.seed}: {c['env_steps']} env steps, {c['updates']} updates; "
+                f"checkpoint {run.logdir / LATEST}"
+            )
+        return
     summary = run_training(
         config, logdir, resume=resume, show_progress=sys.stderr.isatty(), echo=typer.echo
     )
@@ -205,8 +260,17 @@ def sweep(
     seed: int = typer.Option(EVAL_SEED, help="evaluation seed"),
     out: Path = typer.Option(Path("sweep"), help="output directory (created if missing)"),
     select: str = typer.Option("latest", help=SELECT_HELP),
+    ray: str = typer.Option(None, "--ray", help=RAY_HELP + " (cells as Ray tasks)"),
+    chunk_envs: int = typer.Option(
+        0, help="with --ray: at most this many envs per task (0: a cell)"
+    ),
+    cpus_per_task: int = typer.Option(
+        1, help="with --ray: CPUs (torch and Taichi threads) per task"
+    ),
 ) -> None:
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
+    import dataclasses
+
     from aerialpush.evaluate import EvalConfig, evaluate
     from aerialpush.policies import policy_source
     from aerialpush.snapshot_selection import resolve_checkpoint
@@ -214,7 +278,14 @@ def sweep(
 
     try:
         chosen = [resolve_checkpoint(path, select, typer.echo) for path in checkpoint or []]
-        sources = [policy_source(None, path) for path in chosen]
+        if ray is not None:
+            from aerialpush.ray_cluster import check_address, require_ray
+
+            require_ray()
+            check_address(ray)
+            if cpus_per_task < 1:
+                raise ValueError(f"--cpus-per-task must be >= 1, got {cpus_per_task}")
+        sources = [policy_source(None, path, seed) for path in chosen]
         names = list(policy) if policy else ([] if sources else ["scripted"])
         sources += [policy_source(name, None, seed) for name in names]
         frictions = parse_friction_spec(friction)
@@ -233,19 +304,38 @@ def sweep(
             raise ValueError(f"--out {out} exists and is not a directory")
         if not out.parent.is_dir():
             raise ValueError(f"directory {out.parent} does not exist")
+        if ray is not None:
+            from aerialpush.ray_sweep import env_chunks
+
+            env_chunks(envs, chunk_envs)  # validates
     except ValueError as e:
         _fail(str(e))
-    cells = []
-    for source in sources:
-        result = evaluate(
-            configs[source.label],
-            source.make,
-            show_progress=sys.stderr.isatty(),
-            depth_size=source.depth_size,
-        )
-        cells += [{"policy": source.label, **row} for row in result["results"]]
+    if ray is not None:
+        from aerialpush.ray_cluster import RayUnavailable, connected
+        from aerialpush.ray_sweep import sweep_on_ray
+
+        policies = [(str(p), p) for p in chosen] + [(name, None) for name in names]
+        try:
+            with connected(ray):
+                cells, _ = sweep_on_ray(
+                    policies, configs[sources[-1].label], chunk_envs, cpus_per_task, typer.echo
+                )
+        except RayUnavailable as e:
+            _fail(str(e))
+        config_dict = dataclasses.asdict(configs[sources[-1].label])
+    else:
+        cells = []
+        for source in sources:
+            result = evaluate(
+                configs[source.label],
+                source.make,
+                show_progress=sys.stderr.isatty(),
+                depth_size=source.depth_size,
+            )
+            cells += [{"policy": source.label, **row} for row in result["results"]]
+        config_dict = result["config"]
     out.mkdir(exist_ok=True)
-    common = {k: v for k, v in result["config"].items() if k != "policy"}
+    common = {k: v for k, v in config_dict.items() if k != "policy"}
     paths = write_sweep(out, cells, {**common, "policies": [s.label for s in sources]})
     for row in cells:
         typer.echo(

@@ -69,6 +69,11 @@ class EnvConfig:
     depth: bool = True  # render the vehicle camera's depth image into obs["depth"]
     depth_size: int = 64  # px, square depth image
     seed: int = 0
+    # per env: its index among the envs of its friction, which keys its random streams with
+    # (seed, task, friction) (aerialpush.random_streams); None: 0..N-1. An evaluation chunk of
+    # envs a..b-1 of one friction passes (a, ..., b-1) and plays the same episodes as those envs
+    # in a batch of all frictions.
+    env_ids: tuple[int, ...] | None = None
     eval_mode: bool = False  # table contact does not end an episode
     control_dt: float = 0.1  # s, one env step
     episode_seconds: float = 100.0  # s, time limit (1000 steps)
@@ -103,6 +108,15 @@ class EnvConfig:
         if self.friction is not None and not isinstance(self.friction, (int, float)):
             object.__setattr__(self, "friction", tuple(float(v) for v in self.friction))
         friction_values(self)  # validates
+        if self.env_ids is not None:
+            ids = tuple(self.env_ids)
+            if len(ids) != self.num_envs or not all(
+                isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in ids
+            ):
+                raise ValueError(
+                    f"env_ids must be {self.num_envs} whole numbers >= 0, got {self.env_ids!r}"
+                )
+            object.__setattr__(self, "env_ids", ids)
         if not (math.isfinite(self.episode_seconds) and self.episode_seconds >= self.control_dt):
             raise ValueError(
                 f"seconds must be at least one step ({self.control_dt:g} s), got {self.episode_seconds}"
@@ -131,6 +145,11 @@ def training_friction(num_envs: int, low: Sequence[float], high: Sequence[float]
         return [lo + (hi - lo) * k / (n - 1) for k in range(n)]
 
     return spread(*low, n_low) + spread(*high, n_high)
+
+
+def env_ids(config: EnvConfig) -> list[int]:
+    """Per-env index keying its random streams (`EnvConfig.env_ids`, default 0..N-1)."""
+    return list(config.env_ids) if config.env_ids is not None else list(range(config.num_envs))
 
 
 def friction_values(config: EnvConfig) -> list[float]:

@@ -16,7 +16,8 @@ import torch
 
 from aerialpush import task
 from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyViews
-from aerialpush.config import EnvConfig, friction_values
+from aerialpush.config import EnvConfig, env_ids, friction_values
+from aerialpush.random_streams import RandomStreams, stream_keys
 from aerialpush.simulator import Simulator, Touch
 
 PRIVILEGED_PREFIX = "priv/"
@@ -60,7 +61,11 @@ class PushEnv:
             assets.manipulator_origin, device=self.device, dtype=self.sim.dtype
         )
         self._goals = task.GoalSampler(
-            cfg, assets.table_top_size, assets.object_start[2], self.device
+            cfg,
+            assets.table_top_size,
+            assets.object_start[2],
+            self.device,
+            self.random_streams("goals", device="cpu"),
         )
         self._table_centre = torch.tensor([0.0, 0.0, assets.table_top_z], device=self.device)
         n, dev = cfg.num_envs, self.device
@@ -102,8 +107,25 @@ class PushEnv:
 
     # ------------------------------------------------------------------ API
     def seed(self, seed: int) -> None:
-        """Reseed the random-goal generator (the next resets draw from it)."""
-        self._goals.generator.manual_seed(int(seed))
+        """Restart the random-goal streams from `seed` in place of the config's (the next resets
+        draw from them)."""
+        self._goals.streams = self.random_streams("goals", int(seed), device="cpu")
+
+    def random_streams(
+        self, purpose: str, seed: int | None = None, device: torch.device | str | None = None
+    ) -> RandomStreams:
+        """One random stream per env for `purpose` ("goals", "policy", ...), keyed by (seed
+        (default the config's), task, the env's friction, its `env_ids` entry): an env draws the
+        same numbers whatever batch it runs in. On the env's device unless `device` is given."""
+        cfg = self.config
+        keys = stream_keys(
+            cfg.seed if seed is None else seed,
+            cfg.task,
+            friction_values(cfg),
+            env_ids(cfg),
+            purpose,
+        )
+        return RandomStreams(keys, self.device if device is None else device)
 
     def reset(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Start new episodes in all envs (or where mask [N] is True); returns the observation."""
@@ -139,7 +161,7 @@ class PushEnv:
         done_goal = live & (d_og < self.config.completion_radius)
         if done_goal.any():
             self.goals_completed += done_goal.long()
-            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal])
+            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal], done_goal)
             self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
 
         self.episode_step += live.long()
@@ -163,7 +185,7 @@ class PushEnv:
             return
         self.sim.reset(mask)
         start_xy = self.sim.start_bodies().object.pos[:2].float().expand(int(mask.sum()), 2)
-        self.goal_xy[mask] = self._goals.first(start_xy).to(self.goal_xy.dtype)
+        self.goal_xy[mask] = self._goals.first(start_xy, mask).to(self.goal_xy.dtype)
         self.prev_object_xy[mask] = start_xy
         for counter in (
             self.goals_completed,

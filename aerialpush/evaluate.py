@@ -1,7 +1,10 @@
 """The paper's evaluation protocol (docs/spec.md section 9): goals completed per 100 s episode, per task and friction.
 
 All frictions of a task run in one batched env (N = envs x frictions) in evaluation mode; each env
-plays exactly one episode (a terminated env's count stops at its termination).
+plays exactly one episode (a terminated env's count stops at its termination). Env k of friction
+mu draws its random goals and its policy's samples from its own streams, keyed by (seed, task, mu,
+k) (aerialpush.random_streams): its episode is the same in one batch with every friction as in a
+chunk of envs run elsewhere (`first_env`), which is what lets a sweep be split over processes.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
+import torch
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from aerialpush.config import (
@@ -39,10 +43,13 @@ class EvalConfig:
     seconds: float = EVAL_SECONDS  # s, episode length
     seed: int = EVAL_SEED
     sim: SimConfig = field(default_factory=SimConfig)
+    first_env: int = 0  # index of the first env of each friction (a chunk of a larger evaluation)
 
     def __post_init__(self):
         if self.envs < 1:
             raise ValueError(f"envs must be >= 1, got {self.envs}")
+        if self.first_env < 0:
+            raise ValueError(f"first_env must be >= 0, got {self.first_env}")
         if not self.tasks:
             raise ValueError("at least one task is needed")
         for task in self.tasks:
@@ -84,20 +91,20 @@ def evaluate_task(
     result = rollout(env, policy, steps, advance)
     frictions = config.frictions
     per_friction = result.goals.view(len(frictions), config.envs)
-    rows = []
-    for k, m in enumerate(frictions):
-        values = per_friction[k].double()
-        rows.append(
-            {
-                "task": task,
-                "friction": float(m),
-                "envs": config.envs,
-                "completions_mean": values.mean().item(),
-                "completions_std": values.std(unbiased=False).item(),
-                "completions": per_friction[k].tolist(),
-            }
-        )
-    return rows
+    return [completion_row(task, m, per_friction[k].tolist()) for k, m in enumerate(frictions)]
+
+
+def completion_row(task: str, friction: float, completions: list[int]) -> dict:
+    """The result row of one (task, friction) from its envs' goal counts, in env order."""
+    values = torch.tensor(completions, dtype=torch.float64)
+    return {
+        "task": task,
+        "friction": float(friction),
+        "envs": len(completions),
+        "completions_mean": values.mean().item(),
+        "completions_std": values.std(unbiased=False).item(),
+        "completions": list(completions),
+    }
 
 
 def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None) -> PushEnv:
@@ -107,6 +114,7 @@ def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None
     if cache is not None and key in cache:
         return cache[key]
     mu = tuple(float(m) for m in config.frictions for _ in range(config.envs))
+    ids = tuple(config.first_env + k for _ in config.frictions for k in range(config.envs))
     env = PushEnv(
         EnvConfig(
             num_envs=len(mu),
@@ -116,6 +124,7 @@ def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None
             depth_size=depth_size or EnvConfig().depth_size,
             eval_mode=True,
             seed=config.seed,
+            env_ids=ids,
             episode_seconds=config.seconds,
             sim=config.sim,
         )

@@ -39,10 +39,13 @@ class ScriptedPolicy:
 
 class AgentPolicy:
     """A trained agent acting greedily (the policy's mode, or sampled with explore) with its own
-    recurrent state, which resets on is_first."""
+    recurrent state, which resets on is_first. Its sampling (the world model's latents, explore
+    noise) draws from one stream per env (`env.random_streams("policy", seed)`; seed None: the
+    env's), so an env's episode does not depend on the batch it runs in."""
 
-    def __init__(self, agent, env: PushEnv, explore: bool = False):
-        self.actor = agent.recurrent_actor(env.num_envs)
+    def __init__(self, agent, env: PushEnv, explore: bool = False, seed: int | None = None):
+        noise = env.random_streams("policy", seed, device="cpu")
+        self.actor = agent.recurrent_actor(env.num_envs, noise=noise)
         self.explore = explore
 
     def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -50,15 +53,15 @@ class AgentPolicy:
 
 
 class RandomPolicy:
-    """Uniform actions in [-1, 1]^4 from a seeded generator."""
+    """Uniform actions in [-1, 1]^4, one stream per env (`env.random_streams("policy", seed)`;
+    seed None: the env's)."""
 
-    def __init__(self, env: PushEnv, seed: int = 0):
-        self.num_envs = env.num_envs
+    def __init__(self, env: PushEnv, seed: int | None = 0):
         self.action_dim = env.action_dim
-        self.generator = torch.Generator().manual_seed(seed)
+        self.streams = env.random_streams("policy", seed, device="cpu")
 
     def act(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        return torch.rand(self.num_envs, self.action_dim, generator=self.generator) * 2 - 1
+        return self.streams.uniform((self.action_dim,)) * 2 - 1
 
 
 class ZeroPolicy:
@@ -78,7 +81,7 @@ def check_policy(name: str) -> None:
         raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(BUILTIN_POLICIES)}")
 
 
-def builtin_policy(name: str, env: PushEnv, seed: int = 0) -> Policy:
+def builtin_policy(name: str, env: PushEnv, seed: int | None = 0) -> Policy:
     check_policy(name)
     if name == "scripted":
         return ScriptedPolicy(env)
@@ -102,17 +105,18 @@ class PolicySource:
 
 
 def policy_source(
-    policy: str | None, checkpoint: Path | None, seed: int = 0, device: str = "cpu"
+    policy: str | None, checkpoint: Path | None, seed: int | None = None, device: str = "cpu"
 ) -> PolicySource:
     """A built-in policy by name or a trained agent from a checkpoint file (or run directory);
-    ValueError (CheckpointError for a bad file) naming the problem."""
+    ValueError (CheckpointError for a bad file) naming the problem. `seed` keys the policy's
+    per-env random streams (None: the env's seed)."""
     if checkpoint is not None:
         from aerialpush.checkpoint import load_agent
 
         agent, config = load_agent(checkpoint, device)
         return PolicySource(
             label=str(checkpoint),
-            make=lambda env: AgentPolicy(agent, env),
+            make=lambda env: AgentPolicy(agent, env, seed=seed),
             depth_size=config.env.depth_size if config.env.depth else 0,
         )
     name = policy or "scripted"

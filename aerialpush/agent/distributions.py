@@ -117,13 +117,21 @@ def unimix_probs(logits: torch.Tensor, unimix: float = 0.01) -> torch.Tensor:
 
 
 def straight_through_sample(
-    probs: torch.Tensor, generator: torch.Generator | None = None
+    probs: torch.Tensor,
+    generator: torch.Generator | None = None,
+    uniform: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """One-hot sample of [..., K] probabilities whose gradient is that of the probabilities.
 
     Gumbel-max: argmax(log p + G) with G ~ Gumbel(0, 1) is distributed as p (one fused pass;
-    several times faster than torch.multinomial on many small rows)."""
-    uniform = torch.rand(probs.shape, generator=generator, device=probs.device, dtype=probs.dtype)
+    several times faster than torch.multinomial on many small rows). The uniforms behind G are
+    `uniform` (the shape of probs, in [0, 1)) when given, else drawn from `generator`."""
+    if uniform is None:
+        uniform = torch.rand(
+            probs.shape, generator=generator, device=probs.device, dtype=probs.dtype
+        )
+    else:
+        uniform = uniform.to(device=probs.device, dtype=probs.dtype)
     gumbel = -torch.log(-torch.log(uniform.clamp_min(1e-20)))
     index = (probs.detach().log() + gumbel).argmax(-1)
     one_hot = F.one_hot(index, probs.shape[-1]).to(probs.dtype)

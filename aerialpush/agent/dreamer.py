@@ -63,9 +63,10 @@ class Dreamer:
         self.num_envs = num_envs
         self.actor = self.recurrent_actor(num_envs)
 
-    def recurrent_actor(self, num_envs: int) -> RecurrentActor:
-        """A policy with its own per-env recurrent state (training, evaluation, rendering)."""
-        return RecurrentActor(self, num_envs)
+    def recurrent_actor(self, num_envs: int, noise=None) -> RecurrentActor:
+        """A policy with its own per-env recurrent state (training, evaluation, rendering);
+        `noise` as in RecurrentActor."""
+        return RecurrentActor(self, num_envs, noise)
 
     def act(self, obs: dict[str, torch.Tensor], explore: bool = True) -> torch.Tensor:
         """obs: {name: [N, ...]} with `is_first`; returns actions [N, A] in [-1, 1]. The recurrent
@@ -162,10 +163,16 @@ class Dreamer:
 
 class RecurrentActor:
     """Filters observations through the world model's posterior and acts with the policy; one
-    recurrent state per env, reset where `is_first`."""
+    recurrent state per env, reset where `is_first`.
 
-    def __init__(self, agent: Dreamer, num_envs: int):
+    noise: where the latent samples and explore noise come from: None for torch's global
+    generator, or per-env streams, an object whose `uniform(shape)` and `normal(shape)` return
+    [num_envs, *shape] tensors, each env's row from its own stream (evaluation:
+    aerialpush.random_streams.RandomStreams, so an env acts the same in any batch)."""
+
+    def __init__(self, agent: Dreamer, num_envs: int, noise=None):
         self.agent = agent
+        self.noise = noise
         self.state = agent.world_model.rssm.initial(num_envs, agent.device)
         self.prev_action = torch.zeros(num_envs, agent.action_dim, device=agent.device)
 
@@ -177,9 +184,15 @@ class RecurrentActor:
         with agent.autocast():
             embed = agent.world_model.encode(inputs)
             self.state, _ = agent.world_model.rssm.obs_step(
-                self.state, self.prev_action, embed, is_first
+                self.state, self.prev_action, embed, is_first, self.noise
             )
             dist = agent.behavior.policy(agent.world_model.rssm.feat(self.state))
-            action = dist.sample() if explore else dist.mode()
+            if not explore:
+                action = dist.mode()
+            elif self.noise is None:
+                action = dist.sample()
+            else:
+                eps = self.noise.normal(dist.mean.shape[1:]).to(dist.mean)
+                action = (dist.mean + dist.std * eps).clamp(-1.0, 1.0)
         self.prev_action = action
         return action.cpu()

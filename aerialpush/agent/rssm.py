@@ -82,8 +82,11 @@ class RSSM(nn.Module):
     def feat(self, state: dict[str, torch.Tensor]) -> torch.Tensor:
         return torch.cat([state["deter"], state["stoch"].flatten(-2)], -1)
 
-    def _sample(self, logits: torch.Tensor) -> torch.Tensor:
-        return straight_through_sample(unimix_probs(logits, self.config.unimix))
+    def _sample(self, logits: torch.Tensor, noise=None) -> torch.Tensor:
+        """Straight-through one-hot samples of [B, G, K] logits; the uniforms from torch's
+        global generator, or from `noise.uniform((G, K))` (per-env streams, see RecurrentActor)."""
+        uniform = None if noise is None else noise.uniform(logits.shape[1:])
+        return straight_through_sample(unimix_probs(logits, self.config.unimix), uniform=uniform)
 
     def _recur(self, deter, stoch, action) -> torch.Tensor:
         """h_{t+1} = GRU(h_t, [z_t, a_t]): the recurrent update shared by every step."""
@@ -98,8 +101,9 @@ class RSSM(nn.Module):
         logits = self.prior_head(deter).view(-1, c.groups, c.classes)
         return {"deter": deter, "stoch": self._sample(logits), "logits": logits}
 
-    def obs_step(self, state, action, embed, is_first):
-        """Posterior step; envs with is_first start from the initial state and a zero action."""
+    def obs_step(self, state, action, embed, is_first, noise=None):
+        """Posterior step; envs with is_first start from the initial state and a zero action.
+        noise: None, or per-env streams for the posterior sample (see `_sample`)."""
         c = self.config
         keep = (~is_first).to(embed.dtype)
         state = {k: v * keep.view(-1, *([1] * (v.dim() - 1))) for k, v in state.items()}
@@ -108,7 +112,7 @@ class RSSM(nn.Module):
         logits = self.post_head(torch.cat([prior["deter"], embed], -1)).view(
             -1, c.groups, c.classes
         )
-        post = {"deter": prior["deter"], "stoch": self._sample(logits), "logits": logits}
+        post = {"deter": prior["deter"], "stoch": self._sample(logits, noise), "logits": logits}
         return post, prior
 
     def observe(self, embed, actions, is_first, state=None):

@@ -66,9 +66,10 @@ class PPO:
         raw = dist.sample() if explore else dist.mean
         return ActorCritic.env_action(raw).cpu()
 
-    def recurrent_actor(self, num_envs: int) -> PPO:
+    def recurrent_actor(self, num_envs: int, noise=None) -> PPO:
         """The policy for `num_envs` envs, as a Dreamer agent's `recurrent_actor` (this policy
-        keeps no per-env state, so it is the learner itself)."""
+        keeps no per-env state, so it is the learner itself). `noise` is ignored: acting
+        without explore takes the policy's mean, which draws nothing."""
         return self
 
     @torch.no_grad()
