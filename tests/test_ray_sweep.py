@@ -85,15 +85,37 @@ def test_a_malformed_address_is_a_one_line_error(address):
     assert result.exit_code == 2 and "expected auto, local, HOST:PORT" in result.output
 
 
-def test_without_ray_installed_the_error_names_the_extra(tmp_path):
-    code = (
-        "import sys; sys.modules['ray'] = None\n"
-        "from aerialpush.cli import app\n"
-        f"app(['sweep', '--ray', 'auto', '--out', {str(tmp_path / 's')!r}])\n"
-    )
+@pytest.mark.parametrize(
+    "command", [["sweep", "--out", "{tmp}/s"], ["train", "--seeds", "0", "--logdir", "{tmp}/r"]]
+)
+def test_without_ray_installed_the_error_names_the_extra(command, tmp_path):
+    args = [a.format(tmp=tmp_path) for a in command] + ["--ray", "auto"]
+    code = f"import sys; sys.modules['ray'] = None\nfrom aerialpush.cli import app\napp({args!r})\n"
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300
     )
     assert result.returncode == 2
     lines = [line for line in result.stderr.splitlines() if not line.startswith("[Taichi]")]
     assert lines == ["error: --ray needs the ray package: pip install aerialpush[ray]"]
+    assert not (tmp_path / "r").exists() and not (tmp_path / "s").exists()
+
+
+def test_cells_split_into_nearly_equal_chunks_of_at_least_four_envs():
+    from aerialpush.evaluate import EvalConfig
+    from aerialpush.ray_sweep import env_chunks, plan_cells
+
+    assert env_chunks(100, 0) == [(0, 100)]
+    assert env_chunks(100, 25) == [(0, 25), (25, 25), (50, 25), (75, 25)]
+    assert env_chunks(10, 3) == [(0, 5), (5, 5)]  # no chunk under 4 envs
+    assert env_chunks(3, 1) == [(0, 3)]
+    assert env_chunks(7, 100) == [(0, 7)]
+    with pytest.raises(ValueError, match="--chunk-envs"):
+        env_chunks(10, -1)
+    config = EvalConfig(tasks=("alternating", "random"), frictions=(0.2, 0.4), envs=8)
+    cells = plan_cells(2, config, 4)
+    assert len(cells) == 2 * 2 * 2 * 2
+    assert [(c.policy, c.task, c.friction, c.first_env) for c in cells[:3]] == [
+        (0, "alternating", 0.2, 0),
+        (0, "alternating", 0.2, 4),
+        (0, "alternating", 0.4, 0),
+    ]
