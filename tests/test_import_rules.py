@@ -58,6 +58,7 @@ MODULE_LAYER = {
     "aerialpush.ray_cluster": "run",
     "aerialpush.ray_sweep": "run",
     "aerialpush.ray_train": "run",
+    "aerialpush.seed_runs": "run",
     "aerialpush.run_log": "run",
     "aerialpush.learning_curve": "run",
     "aerialpush.cluster": "run",
