@@ -19,3 +19,15 @@ def sim(sim4: ap.Simulator) -> ap.Simulator:
     sim4.set_object_force(torch.zeros(3))
     sim4.command_velocity(torch.zeros(3))
     return sim4
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    """A local Ray instance (2 CPUs) for one test module, shut down after it."""
+    from ray_support import init_local_ray
+
+    ray = init_local_ray(num_cpus=2)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()

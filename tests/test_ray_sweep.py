@@ -14,20 +14,11 @@ from typer.testing import CliRunner
 from aerialpush.cli import app
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ray_support import free_port, init_local_ray, untrained_checkpoint  # noqa: E402
+from ray_support import free_port, untrained_checkpoint  # noqa: E402
 
 pytest.importorskip("ray")
 runner = CliRunner()
 SWEEP = ["sweep", "--friction", "0.3,0.5", "--task", "random", "--envs", "8", "--seconds", "6"]
-
-
-@pytest.fixture(scope="module")
-def ray_local():
-    ray = init_local_ray(num_cpus=2)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
 
 
 @pytest.fixture(scope="module")

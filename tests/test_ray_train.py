@@ -13,20 +13,10 @@ from typer.testing import CliRunner
 from aerialpush.cli import app
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ray_support import init_local_ray  # noqa: E402
 
 pytest.importorskip("ray")
 runner = CliRunner()
 SHORT = ["train", "--preset", "debug", "--steps", "96"]  # the 64-step prefill and 2 updates
-
-
-@pytest.fixture(scope="module")
-def ray_local():
-    ray = init_local_ray(num_cpus=2)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
 
 
 def _seed_of(run_dir: Path) -> int:
