@@ -1,9 +1,20 @@
-"""Shared fixtures: one Taichi runtime per test process (CPU, f32) and reusable simulators."""
+"""Shared fixtures: one Taichi runtime per test process (CPU, f32) and reusable simulators.
 
-import pytest
-import torch
+Tests run torch on one thread (and so do the processes they start, through OMP_NUM_THREADS):
+the models under test are tiny, and on a loaded 2-core machine torch's thread pool made a
+60-step world-model fit take 174 s instead of 5 s.
+"""
 
-import aerialpush as ap
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+import aerialpush as ap  # noqa: E402
+
+torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session")
