@@ -42,7 +42,8 @@ def train_seed(
     which is how a retry continues). Returns its summary and where it ran.
 
     kill_marker: fault injection for tests. When given, the first task to create that file
-    SIGKILLs its own worker as soon as the run's first checkpoint exists."""
+    SIGKILLs its own worker as soon as the run's first checkpoint exists (at the latest when its
+    training returns, if that came first)."""
     import ray
 
     from aerialpush.ray_cluster import limit_threads
@@ -73,20 +74,24 @@ def train_seed(
 
         resumed_at = load_checkpoint(logdir_path / LATEST)["counters"]["env_steps"]
         resume = True
-    if kill_marker is not None:
-        _kill_after_first_checkpoint(Path(kill_marker), logdir_path / LATEST)
+    armed = kill_marker is not None and _kill_after_first_checkpoint(
+        Path(kill_marker), logdir_path / LATEST
+    )
     summary = train(config, logdir_path, resume=resume, show_progress=False, echo=lambda _: None)
+    if armed:  # the run ended before the watcher saw its first checkpoint (the final one)
+        os.kill(os.getpid(), signal.SIGKILL)
     return {"summary": summary, "resumed_at": resumed_at, "node": node, "pid": os.getpid()}
 
 
-def _kill_after_first_checkpoint(marker: Path, checkpoint: Path) -> None:
-    """Once per marker file: a thread that SIGKILLs this process when `checkpoint` appears."""
+def _kill_after_first_checkpoint(marker: Path, checkpoint: Path) -> bool:
+    """Once per marker file: a thread that SIGKILLs this process when `checkpoint` appears.
+    Returns whether this process armed it (it must then not return from its task)."""
     if checkpoint.exists():
-        return
+        return False
     try:
         fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
     except FileExistsError:
-        return
+        return False
     os.write(fd, str(os.getpid()).encode())
     os.close(fd)
 
@@ -96,6 +101,7 @@ def _kill_after_first_checkpoint(marker: Path, checkpoint: Path) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
     threading.Thread(target=watch, daemon=True).start()
+    return True
 
 
 def train_on_ray(
