@@ -4,15 +4,12 @@ bad --seeds are one-line errors with exit code 2; a task that cannot see the dri
 with an error naming the shared filesystem."""
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from aerialpush.cli import app
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 pytest.importorskip("ray")
 runner = CliRunner()
