@@ -232,20 +232,41 @@ def _point_box_distance_sq(p_local: vec3, half: vec3):
     return (p_local - q).norm_sqr()
 
 
+# capsule_box's kinds of contact and the sources of a face contact's segment parameters t
+CAPSULE_NONE = 0  # farther than the margin
+CAPSULE_FACE = 1  # on a face: the segment clipped to the face's extent, up to 2 points
+CAPSULE_CLOSEST = 2  # on an edge or a corner: the closest point, 1 point
+T_ABSENT = -1
+T_ZERO = 0  # the segment's end a
+T_ONE = 1  # its end b
+T_BEST = 2  # the closest point found by the search
+T_CLIP = 3  # + 2 k + side: where the segment crosses the plane x_k = -half_k (side 0) or +half_k
+
+
 @ti.func
-def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3, margin):
-    """Contacts of a capsule (segment a-b, radius; a sphere when a == b) with a box.
+def segment_t(source, t_best, a_l: vec3, ab: vec3, half: vec3):
+    """The segment parameter a `T_*` source stands for (box frame: a_l the end a, ab = b - a)."""
+    t = t_best
+    if source == T_ZERO:
+        t = 0.0
+    elif source == T_ONE:
+        t = 1.0
+    else:
+        for k in ti.static(range(3)):
+            for side in ti.static(range(2)):
+                if source == T_CLIP + 2 * k + side:
+                    t = ((1.0 if side == 1 else -1.0) * half[k] - a_l[k]) / ab[k]
+    return t
+
+
+@ti.func
+def capsule_box_topology(a_l: vec3, b_l: vec3, radius, half: vec3, margin):
+    """The discrete choices of `capsule_box` in the box frame (a_l, b_l: the segment's ends, m).
 
     The segment point closest to the box is found by golden-section search on the convex distance
-    (plus both ends). On a face, the segment is clipped to the face's extent and both ends of the
-    clipped part become contacts (a capsule lying on a face gets a line contact); on an edge or
-    corner, one contact. Returns (count, points [2, 3], normal (box -> capsule), depths [2]).
+    (plus both ends). Returns (kind CAPSULE_*, face axis (-1 unless CAPSULE_FACE), face sign,
+    t_best, sources [2] of the face contact's two segment parameters (T_*; T_ABSENT for none)).
     """
-    points = ti.Matrix.zero(float, 2, 3)
-    depths = ti.Vector.zero(float, 2)
-    count = 0
-    a_l = rot_box.transpose() @ (a - c_box)
-    b_l = rot_box.transpose() @ (b - c_box)
     ab = b_l - a_l
     lo = 0.0
     hi = 1.0
@@ -270,8 +291,8 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
     p = a_l + t_best * ab
     q = ti.min(ti.max(p, -half), half)
     dist = ti.sqrt(d_best)
-    normal_l = vec3(0.0, 0.0, 1.0)
     face_axis = -1
+    sgn = 1.0
     if dist < 1e-7:
         # Segment point inside the box: push out through the nearest face.
         best = 1e9
@@ -280,50 +301,96 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
             if gap < best:
                 best = gap
                 face_axis = k
-        for k in ti.static(range(3)):
-            normal_l[k] = 0.0
-            if k == face_axis:
-                normal_l[k] = 1.0 if p[k] >= 0.0 else -1.0
+        sgn = 1.0 if p[face_axis] >= 0.0 else -1.0
     else:
         normal_l = (p - q) / dist
         for k in ti.static(range(3)):
             if ti.abs(normal_l[k]) > 0.999:
                 face_axis = k
+                sgn = 1.0 if normal_l[k] > 0.0 else -1.0
+    kind = CAPSULE_NONE
+    sources = ti.Vector([T_ABSENT, T_ABSENT])
     if dist - radius < margin:
+        kind = CAPSULE_CLOSEST
         if face_axis >= 0:
-            sgn = 1.0 if normal_l[face_axis] > 0.0 else -1.0
+            kind = CAPSULE_FACE
             t0 = 0.0
             t1 = 1.0
+            src0 = T_ZERO
+            src1 = T_ONE
             for k in ti.static(range(3)):
                 if k != face_axis:
                     if ti.abs(ab[k]) > 1e-9:
                         ta = (-half[k] - a_l[k]) / ab[k]
                         tb = (half[k] - a_l[k]) / ab[k]
-                        t0 = ti.max(t0, ti.min(ta, tb))
-                        t1 = ti.min(t1, ti.max(ta, tb))
+                        low = T_CLIP + 2 * k  # the source of min(ta, tb)
+                        if tb < ta:
+                            low = T_CLIP + 2 * k + 1
+                        high = 2 * T_CLIP + 4 * k + 1 - low
+                        if ti.min(ta, tb) > t0:
+                            t0, src0 = ti.min(ta, tb), low
+                        if ti.max(ta, tb) < t1:
+                            t1, src1 = ti.max(ta, tb), high
             if t0 > t1 or ab.norm() < 1e-7:
-                t0 = t_best
-                t1 = t_best
-            normal_l = vec3(0.0, 0.0, 0.0)
-            normal_l[face_axis] = sgn
-            for e in ti.static(range(2)):
-                t = t0 if e == 0 else t1
-                if e == 0 or t1 - t0 > 1e-6:
-                    pe = a_l + t * ab
-                    depth = radius + half[face_axis] - sgn * pe[face_axis]
-                    if depth > -margin:
-                        pe[face_axis] = sgn * half[face_axis]
-                        pw = c_box + rot_box @ pe
-                        for c in ti.static(range(3)):
-                            points[count, c] = pw[c]
-                        depths[count] = depth
-                        count += 1
-        else:
-            pw = c_box + rot_box @ q
-            for c in ti.static(range(3)):
-                points[0, c] = pw[c]
-            depths[0] = radius - dist
-            count = 1
+                t0, t1 = t_best, t_best
+                src0, src1 = T_BEST, T_BEST
+            sources[0] = src0
+            sources[1] = src1 if t1 - t0 > 1e-6 else T_ABSENT
+    return kind, face_axis, sgn, t_best, sources
+
+
+@ti.func
+def capsule_face_point(source, t_best, a_l: vec3, ab: vec3, radius, axis, sgn, half: vec3):
+    """A face contact's point (box frame, on the face) and depth (m) at the segment parameter of
+    `source`; the normal is sgn times the box's axis `axis`."""
+    pe = a_l + segment_t(source, t_best, a_l, ab, half) * ab
+    depth = 0.0
+    for k in ti.static(range(3)):
+        if k == axis:
+            depth = radius + half[k] - sgn * pe[k]
+            pe[k] = sgn * half[k]
+    return pe, depth
+
+
+@ti.func
+def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3, margin):
+    """Contacts of a capsule (segment a-b, radius; a sphere when a == b) with a box.
+
+    On a face, the segment is clipped to the face's extent and both ends of the clipped part
+    become contacts (a capsule lying on a face gets a line contact); on an edge or corner, one
+    contact at the closest point (`capsule_box_topology`). Returns (count, points [2, 3], normal
+    (box -> capsule), depths [2]).
+    """
+    points = ti.Matrix.zero(float, 2, 3)
+    depths = ti.Vector.zero(float, 2)
+    count = 0
+    a_l = rot_box.transpose() @ (a - c_box)
+    b_l = rot_box.transpose() @ (b - c_box)
+    ab = b_l - a_l
+    kind, axis, sgn, t_best, sources = capsule_box_topology(a_l, b_l, radius, half, margin)
+    normal_l = vec3(0.0, 0.0, 1.0)
+    if kind == CAPSULE_FACE:
+        normal_l = vec3(0.0, 0.0, 0.0)
+        normal_l[axis] = sgn
+        for e in ti.static(range(2)):
+            if sources[e] != T_ABSENT:
+                pe, depth = capsule_face_point(sources[e], t_best, a_l, ab, radius, axis, sgn, half)
+                if depth > -margin:
+                    pw = c_box + rot_box @ pe
+                    for c in ti.static(range(3)):
+                        points[count, c] = pw[c]
+                    depths[count] = depth
+                    count += 1
+    elif kind == CAPSULE_CLOSEST:
+        p = a_l + t_best * ab
+        q = ti.min(ti.max(p, -half), half)
+        dist = ti.sqrt(_point_box_distance_sq(p, half))
+        normal_l = (p - q) / dist
+        pw = c_box + rot_box @ q
+        for c in ti.static(range(3)):
+            points[0, c] = pw[c]
+        depths[0] = radius - dist
+        count = 1
     return count, points, rot_box @ normal_l, depths
 
 

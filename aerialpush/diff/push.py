@@ -1,0 +1,160 @@
+"""`rollout_push`: the vehicle pushing the object with its arm, simulated with gradients.
+
+The forward pass runs `kernels.diff_push.PushRollout` segment by segment through the forward
+simulator's controller, motor, contact and rigid-body laws; `loss.backward()` reruns each segment
+and Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and gives the gradients
+with respect to the initial states, the initial rotor thrusts, every substep's command and
+external force, the friction and the object's mass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from aerialpush.assets_io import SceneAssets, load_assets, world_params
+from aerialpush.config import SimConfig
+from aerialpush.diff.segments import SegmentedRollout
+from aerialpush.kernels import constants as kc
+from aerialpush.kernels import diff_push as kp
+from aerialpush.runtime import init_taichi, torch_dtype
+
+MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
+DEFAULT_SEGMENT = 50  # substeps per checkpointed segment (0.25 s at the default 5 ms substep)
+_kernels: dict[tuple, kp.PushRollout] = {}  # compiled per (N, K, params, bodies simulated)
+
+
+@dataclass(frozen=True)
+class PushTrajectory:
+    """A differentiable rollout's states at t = 0 .. S (tensors [S + 1, N, ...], W frame)."""
+
+    vehicle: torch.Tensor  # [S + 1, N, 13] position m, quaternion (w, x, y, z), velocity m/s, rad/s
+    rotor_thrust: torch.Tensor  # [S + 1, N, 4] N
+    object: torch.Tensor  # [S + 1, N, 13]
+
+
+def push_rollout_kernels(
+    num_envs: int,
+    segment: int = DEFAULT_SEGMENT,
+    sim: SimConfig | None = None,
+    assets: SceneAssets | None = None,
+    simulate_vehicle: bool = True,
+    simulate_object: bool = True,
+) -> kp.PushRollout:
+    """The (cached) kernels and fields for `num_envs` envs and segments of `segment` substeps."""
+    sim = sim or SimConfig()
+    init_taichi(sim.arch, sim.cpu_threads, sim.precision, sim.optimize_kernels)
+    params = world_params(assets or load_assets(), sim)
+    key = (num_envs, segment, params, simulate_vehicle, simulate_object)
+    if key not in _kernels:
+        _kernels[key] = kp.PushRollout(
+            num_envs, segment, params, simulate_vehicle, simulate_object
+        )
+    return _kernels[key]
+
+
+def _unit_quaternion(state: torch.Tensor) -> torch.Tensor:
+    quat = state[:, 3:7] / state[:, 3:7].norm(dim=1, keepdim=True)
+    return torch.cat([state[:, :3], quat, state[:, 7:]], 1)
+
+
+def _check(name: str, x: torch.Tensor, shape: tuple[int, ...]) -> None:
+    if not isinstance(x, torch.Tensor) or tuple(x.shape) != shape:
+        got = list(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
+        raise ValueError(f"{name} must be a tensor of shape {list(shape)}, got {got}")
+    if not torch.isfinite(x).all():
+        raise ValueError(f"{name} must be finite")
+
+
+def _raise_unsupported(unsupported: torch.Tensor) -> None:
+    envs = torch.nonzero(unsupported).flatten().tolist()
+    raise ValueError(
+        f"envs {envs}: a contact outside what the differentiable rollout simulates (only the "
+        "object on the table top and the arm on the object are; the cage, the feet, the floor "
+        "and walls, an edge of the object on the table, or the arm inside the object)"
+    )
+
+
+def rollout_push(
+    vehicle_state: torch.Tensor,
+    rotor_thrust: torch.Tensor,
+    object_state: torch.Tensor,
+    command: torch.Tensor,
+    friction: torch.Tensor,
+    object_mass: torch.Tensor | None = None,
+    object_force: torch.Tensor | None = None,
+    mode: str = "velocity",
+    sim: SimConfig | None = None,
+    assets: SceneAssets | None = None,
+    segment: int = DEFAULT_SEGMENT,
+) -> PushTrajectory:
+    """Simulate N envs of the vehicle, its arm and the object for S substeps, with gradients.
+
+    Args:
+        vehicle_state, object_state: [N, 13] position (m), quaternion (w, x, y, z; normalised
+            here), velocity (m/s) and angular velocity (rad/s), in W.
+        rotor_thrust: [N, 4] N, the rotors' thrusts at t = 0 (motor lag state).
+        command: [S, N, 4] the vehicle's command at each substep, per `mode` as
+            `Simulator.command_*`: "velocity" (v_x, v_y, v_z in the yaw frame m/s, yaw rate rad/s),
+            "action" (the paper's action in [-1, 1]^4) or "thrust" (rotor thrusts N).
+        friction: [N] object-table Coulomb mu.
+        object_mass: [N] kg (the inertia scales with it); default the assets' mass.
+        object_force: [S, N, 3] external force on the object (N, W, at its centre); default 0.
+        sim: substep, solver and precision (the process's Taichi precision is fixed by its first
+            call, see `runtime.init_taichi`); assets: the scene; segment: substeps per
+            checkpointed segment (memory and compilation are per segment length, not per S).
+
+    Returns:
+        A `PushTrajectory` connected to autograd: `loss.backward()` gives the gradients with
+        respect to every input tensor. Only the object-table and arm-object contacts are
+        simulated; a ValueError names the envs whose rollout met any other contact (the cage,
+        the feet, the table under the arm, the floor and walls) or an unsupported contact kind.
+    """
+    sim = sim or SimConfig()
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if isinstance(segment, bool) or not isinstance(segment, int) or segment < 1:
+        raise ValueError(f"segment must be an integer >= 1, got {segment!r}")
+    if not isinstance(vehicle_state, torch.Tensor) or vehicle_state.dim() != 2:
+        raise ValueError("vehicle_state must be a tensor of shape [N, 13]")
+    n = vehicle_state.shape[0]
+    if not isinstance(command, torch.Tensor) or command.dim() != 3 or command.shape[0] < 1:
+        raise ValueError("command must be a tensor of shape [S, N, 4] with S >= 1")
+    s = command.shape[0]
+    dtype = torch_dtype(sim.precision)
+    kernels = push_rollout_kernels(n, segment, sim, assets)
+    if object_mass is None:
+        object_mass = torch.full((n,), kernels.p.object_mass, dtype=dtype)
+    if object_force is None:
+        object_force = torch.zeros(s, n, 3, dtype=dtype)
+    for name, x, shape in (
+        ("vehicle_state", vehicle_state, (n, kc.STATE_WIDTH)),
+        ("rotor_thrust", rotor_thrust, (n, 4)),
+        ("object_state", object_state, (n, kc.STATE_WIDTH)),
+        ("command", command, (s, n, 4)),
+        ("friction", friction, (n,)),
+        ("object_mass", object_mass, (n,)),
+        ("object_force", object_force, (s, n, 3)),
+    ):
+        _check(name, x, shape)
+    if bool((object_mass <= 0).any()) or bool((friction < 0).any()):
+        raise ValueError("object_mass must be > 0 and friction >= 0")
+    state = torch.cat(
+        [
+            _unit_quaternion(vehicle_state.to(dtype)),
+            rotor_thrust.to(dtype),
+            _unit_quaternion(object_state.to(dtype)),
+        ],
+        1,
+    )
+    inputs = torch.cat([command.to(dtype), object_force.to(dtype)], 2)
+    params = torch.stack([friction.to(dtype), object_mass.to(dtype)], 1)
+    states = SegmentedRollout.apply(
+        state, inputs, params, kernels, MODES[mode], _raise_unsupported
+    )
+    return PushTrajectory(
+        vehicle=states[..., kp.VEHICLE_STATE : kp.THRUST],
+        rotor_thrust=states[..., kp.THRUST : kp.OBJECT_STATE],
+        object=states[..., kp.OBJECT_STATE :],
+    )

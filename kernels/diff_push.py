@@ -1,0 +1,630 @@
+"""`PushRollout`: the vehicle, its arm and the object on the table as a differentiable rollout.
+
+One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`, one
+kernel launch each), so Taichi's reverse-mode kernels (`substep.grad`) give exact adjoints of the
+discrete dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py).
+The laws are those of `World.advance`: `dynamics.apply_rotors_and_forces` for the vehicle (with
+the object's mass a per-env parameter here), the contact manifolds of `scene.collide_env` and the
+sequential-impulse sweeps of `ContactSet.solve`, then semi-implicit Euler.
+
+Contacts. Two manifolds are simulated, in the forward solver's order: the object on the table top
+and the arm (capsule 0) on the object. Their topology is split from their geometry:
+`classify(t)` (not differentiated) runs the forward narrow phase on the state of substep t and
+records its discrete choices (which points, of which kind, from which features); `substep(t)`
+recomputes every point and depth from the state with those choices held fixed, with the forward
+formulas (`diff_topology.py`, `collide.capsule_box_topology`), so the poses receive gradients
+through the contact geometry. Every other pair of shapes (the cage, the feet, the arm on the
+table, the floor and walls) and the object-table kinds outside `diff_topology` are counted per env
+in `unsupported` when the forward narrow phase gives them a point.
+
+Packed layouts (per env, float of the process's precision, W frame, SI units):
+    state [STATE_SIZE]: vehicle (pos 3, quat 4, vel 3, omega 3), rotor thrusts 4 (N), object
+        (pos 3, quat 4, vel 3, omega 3);
+    inputs [INPUT_SIZE] per substep: vehicle command 4 (per `mode`, as `World.advance`), external
+        force on the object 3 (N, at its centre);
+    params [PARAM_SIZE]: object-table friction mu, object mass (kg; the inertia scales with it).
+"""
+
+import math
+
+import taichi as ti
+
+from . import collide, diff_topology, dynamics, scene
+from . import contact_laws as law
+from .bodies import Bodies, Body
+from .constants import NUM_PLANES
+from .geometry import inv_inertia_world, mat3, quat_to_mat, vec3, vec4
+from .params import WorldParams
+
+STATE_SIZE = 30
+INPUT_SIZE = 7
+PARAM_SIZE = 2
+VEHICLE_STATE = 0  # columns 0..12
+THRUST = 13  # columns 13..16
+OBJECT_STATE = 17  # columns 17..29
+ARM_POINTS = 2
+SAFE_NORM_SQ = diff_topology.SAFE_NORM_SQ
+LAM_TABLE = diff_topology.MAX_POINTS + 3  # impulses: normal per point, tangent 2, twist 1
+LAM_ARM = ARM_POINTS + 3
+
+
+@ti.data_oriented
+class PushRollout:
+    """Time-indexed fields and kernels for `num_envs` envs over segments of `segment` substeps.
+
+    simulate_vehicle / simulate_object: False leaves that body where it is (its state is carried
+    through unchanged and it takes part in no contact): a cube alone on the table, or a vehicle in
+    free flight.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        segment: int,
+        params: WorldParams,
+        simulate_vehicle: bool = True,
+        simulate_object: bool = True,
+    ):
+        self.num_envs = num_envs
+        self.segment = segment
+        self.p = params
+        self.simulate_vehicle = simulate_vehicle
+        self.simulate_object = simulate_object
+        n, k = num_envs, segment
+        big = dict(shape=(k + 1, n), needs_grad=True)
+        self.v_pos = ti.Vector.field(3, float, **big)
+        self.v_quat = ti.Vector.field(4, float, **big)
+        self.v_vel = ti.Vector.field(3, float, **big)
+        self.v_omega = ti.Vector.field(3, float, **big)
+        self.thrust = ti.Vector.field(4, float, **big)
+        self.o_pos = ti.Vector.field(3, float, **big)
+        self.o_quat = ti.Vector.field(4, float, **big)
+        self.o_vel = ti.Vector.field(3, float, **big)
+        self.o_omega = ti.Vector.field(3, float, **big)
+        self.command = ti.Vector.field(4, float, shape=(k, n), needs_grad=True)
+        self.force = ti.Vector.field(3, float, shape=(k, n), needs_grad=True)
+        self.mu = ti.field(float, shape=n, needs_grad=True)
+        self.mass = ti.field(float, shape=n, needs_grad=True)
+        # velocities and accumulated impulses before each solver sweep: [K, sweeps + 1, N]
+        sweeps = dict(shape=(k, params.solver.iterations + 1, n), needs_grad=True)
+        self.s_v_vel = ti.Vector.field(3, float, **sweeps)
+        self.s_v_omega = ti.Vector.field(3, float, **sweeps)
+        self.s_o_vel = ti.Vector.field(3, float, **sweeps)
+        self.s_o_omega = ti.Vector.field(3, float, **sweeps)
+        self.lam_table = ti.Vector.field(LAM_TABLE, float, **sweeps)
+        self.lam_arm = ti.Vector.field(LAM_ARM, float, **sweeps)
+        # topology of each substep (classify)
+        self.table_contact = diff_topology.ObjectTableTopology(k, n)
+        self.arm_kind = ti.field(ti.i32, shape=(k, n))
+        self.arm_axis = ti.field(ti.i32, shape=(k, n))
+        self.arm_sign = ti.field(float, shape=(k, n))
+        self.arm_sources = ti.Vector.field(ARM_POINTS, ti.i32, shape=(k, n))
+        self.arm_clamp = ti.Vector.field(3, float, shape=(k, n))  # -1, 0, +1 per box axis
+        self.arm_t = ti.field(float, shape=(k, n))  # the search's segment parameter t
+        self.arm_offset = ti.field(float, shape=(k, n))  # closest: t minus its closed form
+        self.arm_interior = ti.field(ti.i32, shape=(k, n))  # closest: t inside (0, 1)
+        self.unsupported = ti.field(ti.i32, shape=n)
+        # what dynamics.apply_rotors_and_forces reads from a world
+        self.object_force = ti.Vector.field(3, float, shape=n)  # zero: the object is done here
+        self.motor_alpha = 1.0 - math.exp(-params.solver.substep / params.motor_time_constant)
+        self.table_centre = (0.0, 0.0, params.table_half[2])
+        self.table_top = 2.0 * params.table_half[2]
+        s_room, top = params.room_half_size, params.ceiling
+        self.planes = (
+            (0.0, 0.0, 1.0, 0.0),
+            (1.0, 0.0, 0.0, -s_room),
+            (-1.0, 0.0, 0.0, -s_room),
+            (0.0, 1.0, 0.0, -s_room),
+            (0.0, -1.0, 0.0, -s_room),
+            (0.0, 0.0, -1.0, -top),
+        )
+        assert len(self.planes) == NUM_PLANES
+        self.capsules = ((params.arm_start, params.arm_end, params.arm_radius),) + tuple(
+            (f, f, params.foot_radius) for f in params.feet
+        )
+
+    # ------------------------------------------------------------------ in and out
+    def _layout(self):
+        """The packed state's parts: (field, first column), in column order."""
+        parts = (self.v_pos, self.v_quat, self.v_vel, self.v_omega, self.thrust)
+        parts += (self.o_pos, self.o_quat, self.o_vel, self.o_omega)
+        columns, first = [], 0
+        for f in parts:
+            columns.append((f, first))
+            first += f.n
+        assert first == STATE_SIZE
+        return tuple(columns)
+
+    @ti.kernel
+    def load(
+        self,
+        state: ti.types.ndarray(),
+        inputs: ti.types.ndarray(),
+        params: ti.types.ndarray(),
+        steps: ti.i32,
+    ):
+        """state [N, STATE_SIZE] at the segment's start (unit quaternions), inputs
+        [steps, N, INPUT_SIZE] for its `steps` <= segment substeps, params [N, PARAM_SIZE]."""
+        for i_b in range(self.num_envs):
+            for j in ti.static(range(len(self._layout()))):
+                f, first = ti.static(self._layout()[j])
+                for c in ti.static(range(f.n)):
+                    f[0, i_b][c] = state[i_b, first + c]
+            self.mu[i_b] = params[i_b, 0]
+            self.mass[i_b] = params[i_b, 1]
+            self.unsupported[i_b] = 0
+            for t in range(steps):
+                self.command[t, i_b] = vec4(
+                    inputs[t, i_b, 0], inputs[t, i_b, 1], inputs[t, i_b, 2], inputs[t, i_b, 3]
+                )
+                self.force[t, i_b] = vec3(inputs[t, i_b, 4], inputs[t, i_b, 5], inputs[t, i_b, 6])
+
+    @ti.kernel
+    def trajectory(self, out: ti.types.ndarray(), steps: ti.i32, grad: ti.i32):
+        """out [steps + 1, N, STATE_SIZE]: the segment's states (grad 0) or their adjoints."""
+        for t, i_b in ti.ndrange(steps + 1, self.num_envs):
+            for j in ti.static(range(len(self._layout()))):
+                f, first = ti.static(self._layout()[j])
+                for c in ti.static(range(f.n)):
+                    if grad == 0:
+                        out[t, i_b, first + c] = f[t, i_b][c]
+                    else:
+                        out[t, i_b, first + c] = f.grad[t, i_b][c]
+
+    @ti.kernel
+    def seed(self, g: ti.types.ndarray(), steps: ti.i32):
+        """Adjoints of the segment's states from g [steps + 1, N, STATE_SIZE]; the inputs' and
+        parameters' set to zero."""
+        for t, i_b in ti.ndrange(steps + 1, self.num_envs):
+            for j in ti.static(range(len(self._layout()))):
+                f, first = ti.static(self._layout()[j])
+                for c in ti.static(range(f.n)):
+                    f.grad[t, i_b][c] = g[t, i_b, first + c]
+            if t < steps:
+                self.command.grad[t, i_b] = vec4(0.0)
+                self.force.grad[t, i_b] = vec3(0.0)
+                for it in range(self.p.solver.iterations + 1):
+                    self.s_v_vel.grad[t, it, i_b] = vec3(0.0)
+                    self.s_v_omega.grad[t, it, i_b] = vec3(0.0)
+                    self.s_o_vel.grad[t, it, i_b] = vec3(0.0)
+                    self.s_o_omega.grad[t, it, i_b] = vec3(0.0)
+                    self.lam_table.grad[t, it, i_b] = ti.Vector.zero(float, LAM_TABLE)
+                    self.lam_arm.grad[t, it, i_b] = ti.Vector.zero(float, LAM_ARM)
+            if t == 0:
+                self.mu.grad[i_b] = 0.0
+                self.mass.grad[i_b] = 0.0
+
+    @ti.kernel
+    def input_grads(self, inputs: ti.types.ndarray(), params: ti.types.ndarray(), steps: ti.i32):
+        """Adjoints of the segment's inputs [steps, N, INPUT_SIZE] and of params [N, PARAM_SIZE]
+        after its reverse sweep."""
+        for t, i_b in ti.ndrange(steps, self.num_envs):
+            for c in ti.static(range(4)):
+                inputs[t, i_b, c] = self.command.grad[t, i_b][c]
+            for c in ti.static(range(3)):
+                inputs[t, i_b, 4 + c] = self.force.grad[t, i_b][c]
+            if t == 0:
+                params[i_b, 0] = self.mu.grad[i_b]
+                params[i_b, 1] = self.mass.grad[i_b]
+
+    # ------------------------------------------------------------------ contact topology
+    @ti.kernel
+    def classify(self, t: ti.i32):
+        """Contact topology of substep t from the forward narrow phase (not differentiated)."""
+        margin = self.p.solver.contact_margin
+        half_o = ti.Vector(self.p.object_half)
+        c_t = ti.Vector(self.table_centre)
+        rot_t = ti.Matrix.identity(float, 3)
+        half_t = ti.Vector(self.p.table_half)
+        for i_b in range(self.num_envs):
+            pos_o = self.o_pos[t, i_b]
+            rot_o = quat_to_mat(self.o_quat[t, i_b])
+            pos_v = self.v_pos[t, i_b]
+            rot_v = quat_to_mat(self.v_quat[t, i_b])
+            other = 0  # points of pairs this rollout does not differentiate
+            self.arm_kind[t, i_b] = collide.CAPSULE_NONE
+            self.table_contact.clear(t, i_b)
+            if ti.static(self.simulate_object):
+                if scene.box_gap(pos_o, half_o, c_t, rot_t, half_t) < margin:
+                    ok = self.table_contact.record(
+                        t, i_b, pos_o, rot_o, half_o, c_t, half_t, self.table_top, margin
+                    )
+                    if not ok:
+                        other += 1
+                for k in ti.static(range(NUM_PLANES)):
+                    plane = ti.Vector(self.planes[k])
+                    other += collide.box_halfspace(
+                        pos_o, rot_o, half_o, plane.xyz, plane[3], margin
+                    )[0]
+            if ti.static(self.simulate_vehicle):
+                half_c = ti.Vector(self.p.cage_half)
+                other += collide.box_box(pos_v, rot_v, half_c, c_t, rot_t, half_t, margin)[0]
+                for k in ti.static(range(NUM_PLANES)):
+                    plane = ti.Vector(self.planes[k])
+                    other += collide.box_halfspace(
+                        pos_v, rot_v, half_c, plane.xyz, plane[3], margin
+                    )[0]
+                for cap in ti.static(range(len(self.capsules))):
+                    a_b, b_b, radius = self.capsules[cap]
+                    cap_a = pos_v + rot_v @ ti.Vector(a_b)
+                    cap_b = pos_v + rot_v @ ti.Vector(b_b)
+                    other += collide.capsule_box(cap_a, cap_b, radius, c_t, rot_t, half_t, margin)[
+                        0
+                    ]
+                    for k in ti.static(range(NUM_PLANES)):
+                        plane = ti.Vector(self.planes[k])
+                        other += collide.capsule_halfspace(
+                            cap_a, cap_b, radius, plane.xyz, plane[3], margin
+                        )[0]
+                    if ti.static(self.simulate_object):
+                        if ti.static(cap == 0):
+                            other += self._record_arm(t, i_b, cap_a, cap_b, radius, pos_o, rot_o)
+                        else:
+                            other += collide.capsule_box(
+                                cap_a, cap_b, radius, pos_o, rot_o, half_o, margin
+                            )[0]
+                if ti.static(self.simulate_object):
+                    other += collide.box_box(pos_v, rot_v, half_c, pos_o, rot_o, half_o, margin)[0]
+            if other > 0:
+                self.unsupported[i_b] += 1
+
+    @ti.func
+    def _record_arm(self, t, i_b, cap_a, cap_b, radius, pos_o, rot_o):
+        """Record the arm-object topology of substep t; returns 1 if it is not differentiable
+        here (a face contact from an interior search point, or a capsule inside the box)."""
+        half = ti.Vector(self.p.object_half)
+        a_l = rot_o.transpose() @ (cap_a - pos_o)
+        b_l = rot_o.transpose() @ (cap_b - pos_o)
+        ab = b_l - a_l
+        margin = self.p.solver.contact_margin
+        kind, axis, sgn, t_best, sources = collide.capsule_box_topology(
+            a_l, b_l, radius, half, margin
+        )
+        bad = 0
+        self.arm_kind[t, i_b] = kind
+        self.arm_axis[t, i_b] = axis
+        self.arm_sign[t, i_b] = sgn
+        self.arm_t[t, i_b] = t_best
+        self.arm_interior[t, i_b] = 0
+        if kind == collide.CAPSULE_FACE:
+            kept = ti.Vector([collide.T_ABSENT, collide.T_ABSENT])
+            for e in ti.static(range(ARM_POINTS)):
+                if sources[e] != collide.T_ABSENT:
+                    _pe, depth = collide.capsule_face_point(
+                        sources[e], t_best, a_l, ab, radius, axis, sgn, half
+                    )
+                    if depth > -margin:
+                        kept[e] = sources[e]
+                        interior = t_best > 0.0 and t_best < 1.0 and ab.norm() >= 1e-7
+                        if sources[e] == collide.T_BEST and interior:
+                            bad = 1
+            self.arm_sources[t, i_b] = kept
+        elif kind == collide.CAPSULE_CLOSEST:
+            p = a_l + t_best * ab
+            clamp = vec3(0.0)
+            for c in ti.static(range(3)):
+                if p[c] > half[c]:
+                    clamp[c] = 1.0
+                elif p[c] < -half[c]:
+                    clamp[c] = -1.0
+            self.arm_clamp[t, i_b] = clamp
+            if t_best > 0.0 and t_best < 1.0:
+                self.arm_interior[t, i_b] = 1
+                self.arm_offset[t, i_b] = t_best - _closest_t(a_l, ab, clamp, half, 0.0)
+                if _clamped_length_sq(ab, clamp) < SAFE_NORM_SQ:
+                    bad = 1
+        return bad
+
+    # ------------------------------------------------------------------ one substep
+    def substep(self, t: int, mode: int) -> None:
+        """State t -> t + 1 for every env: forces, the solver's sweeps, integration (kernels
+        small enough to compile quickly in reverse mode; `substep_grad` runs their adjoints)."""
+        self.forces(t, mode)
+        for sweep in range(self.p.solver.iterations):
+            self.sweep(t, sweep)
+        self.integrate(t)
+
+    def substep_grad(self, t: int, mode: int) -> None:
+        """The adjoint of `substep(t, mode)` (after the forward pass of substep t)."""
+        self.integrate.grad(t)
+        for sweep in reversed(range(self.p.solver.iterations)):
+            self.sweep.grad(t, sweep)
+        self.forces.grad(t, mode)
+
+    @ti.kernel
+    def forces(self, t: ti.i32, mode: ti.i32):
+        """Controller, motors, gravity, external force: the velocities before contact."""
+        for i_b in range(self.num_envs):
+            bodies = self._bodies(t, i_b)
+            thrust = self.thrust[t, i_b]
+            if ti.static(self.simulate_vehicle):
+                bodies, thrust = dynamics.apply_rotors_and_forces(
+                    self, i_b, bodies, thrust, self.command[t, i_b], mode
+                )
+            if ti.static(self.simulate_object):
+                cube = self._bodies(t, i_b).object
+                bodies.object = _object_forces(self.p, cube, self.force[t, i_b], self.mass[i_b])
+            self.thrust[t + 1, i_b] = thrust
+            self.s_v_vel[t, 0, i_b] = bodies.vehicle.vel
+            self.s_v_omega[t, 0, i_b] = bodies.vehicle.omega
+            self.s_o_vel[t, 0, i_b] = bodies.object.vel
+            self.s_o_omega[t, 0, i_b] = bodies.object.omega
+            self.lam_table[t, 0, i_b] = ti.Vector.zero(float, LAM_TABLE)
+            self.lam_arm[t, 0, i_b] = ti.Vector.zero(float, LAM_ARM)
+
+    @ti.kernel
+    def sweep(self, t: ti.i32, it: ti.i32):
+        """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
+        for i_b in range(self.num_envs):
+            mass = self.mass[i_b]
+            bodies = self._bodies(t, i_b)
+            rot_o = quat_to_mat(bodies.object.quat)
+            inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
+            bodies.object.rot = rot_o
+            bodies.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / inertia_o)
+            rot_v = quat_to_mat(bodies.vehicle.quat)
+            bodies.vehicle.rot = rot_v
+            bodies.vehicle.inv_inertia = inv_inertia_world(
+                rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia)
+            )
+            v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
+            v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
+            lam_t = self.lam_table[t, it, i_b]
+            lam_a = self.lam_arm[t, it, i_b]
+            pos_o = bodies.object.pos
+            zero = vec3(0.0)
+            inv_mass_o = 1.0 / mass
+            count_t, points_t, depths_t, n_t = self.table_contact.geometry(
+                t, i_b, pos_o, rot_o, self.table_top
+            )
+            if count_t > 0:
+                v_o, w_o, _v, _w, lam_t = _manifold_sweep(
+                    v_o, w_o, zero, zero, inv_mass_o, 0.0, bodies.object.inv_inertia, mat3(0.0),
+                    pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
+                    self.p.solver,
+                )  # fmt: skip
+            if ti.static(self.simulate_vehicle):
+                count_a, points_a, depths_a, n_a = self._arm_geometry(t, i_b, bodies)
+                if count_a > 0:
+                    v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
+                        v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
+                        bodies.vehicle.inv_inertia, bodies.object.inv_inertia,
+                        bodies.vehicle.pos, pos_o, count_a, points_a, depths_a, n_a,
+                        self.p.mu_vehicle_object, lam_a, self.p.solver,
+                    )  # fmt: skip
+            self.s_v_vel[t, it + 1, i_b] = v_v
+            self.s_v_omega[t, it + 1, i_b] = w_v
+            self.s_o_vel[t, it + 1, i_b] = v_o
+            self.s_o_omega[t, it + 1, i_b] = w_o
+            self.lam_table[t, it + 1, i_b] = lam_t
+            self.lam_arm[t, it + 1, i_b] = lam_a
+
+    @ti.kernel
+    def integrate(self, t: ti.i32):
+        """Semi-implicit Euler from the solved velocities: the state at t + 1."""
+        for i_b in range(self.num_envs):
+            last = ti.static(self.p.solver.iterations)
+            bodies = self._bodies(t, i_b)
+            if ti.static(self.simulate_vehicle):
+                bodies.vehicle.vel = self.s_v_vel[t, last, i_b]
+                bodies.vehicle.omega = self.s_v_omega[t, last, i_b]
+            if ti.static(self.simulate_object):
+                bodies.object.vel = self.s_o_vel[t, last, i_b]
+                bodies.object.omega = self.s_o_omega[t, last, i_b]
+            moved = dynamics.integrate_positions(bodies, self.p.solver.substep)
+            if ti.static(not self.simulate_vehicle):
+                moved.vehicle = bodies.vehicle
+            if ti.static(not self.simulate_object):
+                moved.object = bodies.object
+            self.v_pos[t + 1, i_b] = moved.vehicle.pos
+            self.v_quat[t + 1, i_b] = moved.vehicle.quat
+            self.v_vel[t + 1, i_b] = moved.vehicle.vel
+            self.v_omega[t + 1, i_b] = moved.vehicle.omega
+            self.o_pos[t + 1, i_b] = moved.object.pos
+            self.o_quat[t + 1, i_b] = moved.object.quat
+            self.o_vel[t + 1, i_b] = moved.object.vel
+            self.o_omega[t + 1, i_b] = moved.object.omega
+
+    @ti.func
+    def _bodies(self, t, i_b):
+        """The bodies of env i_b at substep t (rot and inv_inertia zero until computed)."""
+        vehicle = Body(
+            pos=self.v_pos[t, i_b],
+            quat=self.v_quat[t, i_b],
+            vel=self.v_vel[t, i_b],
+            omega=self.v_omega[t, i_b],
+            rot=mat3(0.0),
+            inv_inertia=mat3(0.0),
+        )
+        cube = Body(
+            pos=self.o_pos[t, i_b],
+            quat=self.o_quat[t, i_b],
+            vel=self.o_vel[t, i_b],
+            omega=self.o_omega[t, i_b],
+            rot=mat3(0.0),
+            inv_inertia=mat3(0.0),
+        )
+        return Bodies(vehicle=vehicle, object=cube)
+
+    @ti.func
+    def _arm_geometry(self, t, i_b, bodies):
+        """The arm-object manifold of substep t at the bodies' poses: (count, points [2, 3] W,
+        depths [2] m, normal object -> vehicle)."""
+        half = ti.Vector(self.p.object_half)
+        a_b, b_b, radius = self.capsules[0]
+        pos_v, rot_v = bodies.vehicle.pos, bodies.vehicle.rot
+        pos_o, rot_o = bodies.object.pos, bodies.object.rot
+        cap_a = pos_v + rot_v @ ti.Vector(a_b)
+        cap_b = pos_v + rot_v @ ti.Vector(b_b)
+        a_l = rot_o.transpose() @ (cap_a - pos_o)
+        b_l = rot_o.transpose() @ (cap_b - pos_o)
+        ab = b_l - a_l
+        kind = self.arm_kind[t, i_b]
+        count = 0
+        points = ti.Matrix.zero(float, ARM_POINTS, 3)
+        depths = ti.Vector.zero(float, ARM_POINTS)
+        normal_l = vec3(0.0, 0.0, 1.0)
+        if kind == collide.CAPSULE_FACE:
+            axis = self.arm_axis[t, i_b]
+            sgn = self.arm_sign[t, i_b]
+            sources = self.arm_sources[t, i_b]
+            t_best = self.arm_t[t, i_b]
+            for c in ti.static(range(3)):
+                normal_l[c] = sgn if c == axis else 0.0
+            for e in ti.static(range(ARM_POINTS)):
+                if sources[e] != collide.T_ABSENT:
+                    pe, depth = collide.capsule_face_point(
+                        sources[e], t_best, a_l, ab, radius, axis, sgn, half
+                    )
+                    pw = pos_o + rot_o @ pe
+                    for c in ti.static(range(3)):
+                        points[count, c] = pw[c]
+                    depths[count] = depth
+                    count += 1
+        elif kind == collide.CAPSULE_CLOSEST:
+            clamp = self.arm_clamp[t, i_b]
+            t_s = self.arm_t[t, i_b]
+            if self.arm_interior[t, i_b] != 0:
+                t_s = _closest_t(a_l, ab, clamp, half, self.arm_offset[t, i_b])
+            p = a_l + t_s * ab
+            q = p
+            for c in ti.static(range(3)):
+                if clamp[c] != 0.0:
+                    q[c] = clamp[c] * half[c]
+            d = p - q
+            dist = ti.sqrt(ti.max(d.dot(d), SAFE_NORM_SQ))
+            normal_l = d / dist
+            pw = pos_o + rot_o @ q
+            for c in ti.static(range(3)):
+                points[0, c] = pw[c]
+            depths[0] = radius - dist
+            count = 1
+        return count, points, depths, rot_o @ normal_l
+
+
+@ti.func
+def _clamped_length_sq(ab: vec3, clamp: vec3):
+    out = 0.0
+    for c in ti.static(range(3)):
+        if clamp[c] != 0.0:
+            out += ab[c] * ab[c]
+    return out
+
+
+@ti.func
+def _closest_t(a_l: vec3, ab: vec3, clamp: vec3, half: vec3, offset):
+    """The segment parameter closest to the box's edge or corner of `clamp` (the axes where the
+    closest box point sits on a face plane, -1/+1; 0 free), in closed form, plus `offset` (which
+    makes it the forward search's value while the gradient is the closed form's)."""
+    num = 0.0
+    for c in ti.static(range(3)):
+        if clamp[c] != 0.0:
+            num += (a_l[c] - clamp[c] * half[c]) * ab[c]
+    den = ti.max(_clamped_length_sq(ab, clamp), SAFE_NORM_SQ)
+    return -num / den + offset
+
+
+@ti.func
+def _object_forces(p: ti.template(), cube, force: vec3, mass):
+    """dynamics.apply_rotors_and_forces for the object, with its mass (kg) a variable: gravity,
+    the external force (N), the gyroscopic term; fills in rot and inv_inertia."""
+    out = cube
+    dt = p.solver.substep
+    g = vec3(0.0, 0.0, -p.gravity)
+    inertia = ti.Vector(p.object_inertia) * (mass / p.object_mass)
+    rot = quat_to_mat(cube.quat)
+    out.vel = cube.vel + dt * (force / mass + g)
+    omega_b = rot.transpose() @ cube.omega
+    omega_b -= dt * omega_b.cross(inertia * omega_b) / inertia
+    out.omega = rot @ omega_b
+    out.rot = rot
+    out.inv_inertia = inv_inertia_world(rot, 1.0 / inertia)
+    return out
+
+
+@ti.func
+def _manifold_sweep(
+    v_a, w_a, v_b, w_b, im_a, im_b, ii_a, ii_b, pos_a, pos_b,
+    count, points, depths, n, mu, lam, solver: ti.template(),
+):  # fmt: skip
+    """One sweep of ContactSet.solve over one manifold (normal n from body b to body a) with the
+    bodies' velocities and the accumulated impulses `lam` (per point normal, then tangent 2,
+    twist 1) as values: returns them updated. Body b is static when its inverse mass and inertia
+    are zero. The rows' masses and arms are those of ContactSet._prepare, from the same formulas."""
+    num = ti.static(points.n)
+    inv_mass_sum = im_a + im_b
+    centre = vec3(0.0)
+    for k in ti.static(range(num)):
+        if k < count:
+            centre += _point(points, k)
+    centre /= count
+    spread = 0.0
+    for k in ti.static(range(num)):
+        if k < count:
+            spread += diff_topology.safe_norm(_point(points, k) - centre)
+    twist_radius = (2.0 / 3.0) * spread / count
+    t1, t2 = law.tangent_basis(n)
+    rx1_a, ang1_a = law.angular_row(ii_a, centre - pos_a, t1)
+    rx1_b, ang1_b = law.angular_row(ii_b, centre - pos_b, t1)
+    rx2_a, ang2_a = law.angular_row(ii_a, centre - pos_a, t2)
+    rx2_b, ang2_b = law.angular_row(ii_b, centre - pos_b, t2)
+    mass_t = law.tangent_mass(
+        inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_b, ang2_b
+    )
+    twist_a = ii_a @ n
+    twist_b = ii_b @ n
+    mass_twist = 1.0 / ti.max(n.dot(twist_a + twist_b), 1e-12)
+    out = lam
+    total = 0.0
+    for k in ti.static(range(num)):
+        if k < count:
+            p = _point(points, k)
+            rx_a, ang_a = law.angular_row(ii_a, p - pos_a, n)
+            rx_b, ang_b = law.angular_row(ii_b, p - pos_b, n)
+            mass_n = 1.0 / law.row_mass_inverse(inv_mass_sum, rx_a, ang_a, rx_b, ang_b)
+            bias = law.normal_bias(
+                depths[k],
+                solver.substep,
+                solver.baumgarte,
+                solver.penetration_slop,
+                solver.max_depenetration_speed,
+            )
+            v_n = n.dot(v_a - v_b) + rx_a.dot(w_a) - rx_b.dot(w_b)
+            lam_k = ti.max(out[k] + mass_n * (bias - v_n), 0.0)
+            d = lam_k - out[k]
+            v_a = v_a + (d * im_a) * n
+            w_a = w_a + d * ang_a
+            v_b = v_b - (d * im_b) * n
+            w_b = w_b - d * ang_b
+            out[k] = lam_k
+            total += lam_k
+    v_t = law.vec2(
+        t1.dot(v_a - v_b) + rx1_a.dot(w_a) - rx1_b.dot(w_b),
+        t2.dot(v_a - v_b) + rx2_a.dot(w_a) - rx2_b.dot(w_b),
+    )
+    lam_t = law.vec2(out[num], out[num + 1])
+    lam_t_new = diff_topology.project_to_cone(lam_t - mass_t @ v_t, mu, total)
+    d_t = lam_t_new - lam_t
+    v_a = v_a + (d_t[0] * im_a) * t1
+    w_a = w_a + d_t[0] * ang1_a
+    v_b = v_b - (d_t[0] * im_b) * t1
+    w_b = w_b - d_t[0] * ang1_b
+    v_a = v_a + (d_t[1] * im_a) * t2
+    w_a = w_a + d_t[1] * ang2_a
+    v_b = v_b - (d_t[1] * im_b) * t2
+    w_b = w_b - d_t[1] * ang2_b
+    spin = n.dot(w_a) - n.dot(w_b)
+    limit = mu * total * twist_radius
+    lam_twist = out[num + 2]
+    lam_twist_new = ti.min(ti.max(lam_twist - mass_twist * spin, -limit), limit)
+    w_a = w_a + (lam_twist_new - lam_twist) * twist_a
+    w_b = w_b - (lam_twist_new - lam_twist) * twist_b
+    out[num] = lam_t_new[0]
+    out[num + 1] = lam_t_new[1]
+    out[num + 2] = lam_twist_new
+    return v_a, w_a, v_b, w_b, out
+
+
+@ti.func
+def _point(points, k: ti.template()):
+    return vec3(points[k, 0], points[k, 1], points[k, 2])
