@@ -11,12 +11,14 @@ Scenarios (the derivative exists in both):
 """
 
 import json
+import sys
 
 import torch
 
 from aerialpush.assets_io import load_assets, world_params
 from aerialpush.config import SimConfig
 from aerialpush.diff import rollout_cube, rollout_vehicle
+from aerialpush.diff.push import rollout_push
 
 EPS = 1e-6  # central differences (f64)
 SUBSTEP = 0.002  # s; the slide stops within 25 to 65 substeps, 1/n of the closed form's time
@@ -28,6 +30,12 @@ PUSH_MU = 0.3
 DIRECTIONS = 6  # random directions of the push and flight checks
 FLIGHT_SUBSTEPS = 100  # 0.5 s at the default substep
 FLIGHT_START = [-1.2, 0.5, 1.5]  # m, clear of the table and the room
+ARM_GAP = 0.02  # m, from the arm's tip to the object's face at the start of the arm push
+ARM_LIFT = 0.03  # m, the vehicle above its start height (the tip 3 cm above the object's centre)
+ARM_APPROACH = 160  # substeps of the approach (not checked): the arm ends up pushing
+ARM_CHECKED = 40  # substeps checked: pushing throughout
+ARM_SPEED = 0.4  # m/s, the velocity set point along x
+ARM_MU = 0.3
 
 
 def _start(n: int, start: list[float]) -> torch.Tensor:
@@ -155,6 +163,69 @@ def flight(sim: SimConfig, hover_thrust: float, mode: str) -> dict:
     }
 
 
+def _arm_push_start(sim: SimConfig, assets, params):
+    """The vehicle's and object's states (and rotor thrusts) after ARM_APPROACH substeps of the
+    approach from the task's start: the arm pushes the object at ARM_SPEED."""
+    vehicle = _start(1, list(assets.vehicle_start))
+    face = assets.object_start[0] - params.object_half[0]
+    vehicle[0, 0] = face - params.arm_end[0] - params.arm_radius - ARM_GAP
+    vehicle[0, 2] += ARM_LIFT
+    cube = _start(1, list(assets.object_start))
+    thrust = torch.full((1, 4), params.vehicle_mass * params.gravity / 4, dtype=torch.float64)
+    ramp = torch.clamp(torch.arange(ARM_APPROACH, dtype=torch.float64) / 100, max=1.0)
+    command = torch.zeros(ARM_APPROACH, 1, 4, dtype=torch.float64)
+    command[:, 0, 0] = ARM_SPEED * ramp
+    mu = torch.tensor([ARM_MU], dtype=torch.float64)
+    with torch.no_grad():
+        traj = rollout_push(vehicle, thrust, cube, command, mu, sim=sim, assets=assets)
+    return traj.vehicle[-1], traj.rotor_thrust[-1], traj.object[-1]
+
+
+def arm_push(sim: SimConfig, assets) -> dict:
+    """The vehicle pushing the object with its arm: the gradient of the object's final x + 0.3 y
+    with respect to every substep's velocity command, the friction and the initial states, along
+    random directions, against central differences (the directions batched as envs)."""
+    params = world_params(assets, sim)
+    vehicle, thrust, cube = _arm_push_start(sim, assets, params)
+    steps = ARM_CHECKED
+    generator = torch.Generator().manual_seed(2)
+    d_command = torch.randn(DIRECTIONS, steps, 4, generator=generator, dtype=torch.float64) * 0.1
+    d_mu = torch.randn(DIRECTIONS, generator=generator, dtype=torch.float64) * 0.1
+    d_vehicle = torch.zeros(DIRECTIONS, 13, dtype=torch.float64)
+    d_vehicle[:, 7:9] = torch.randn(DIRECTIONS, 2, generator=generator, dtype=torch.float64) * 0.1
+    signs = torch.cat([torch.zeros(1), torch.ones(DIRECTIONS), -torch.ones(DIRECTIONS)])
+    signs = signs.to(torch.float64) * EPS
+    index = torch.cat([torch.zeros(1, dtype=torch.long), torch.arange(DIRECTIONS).repeat(2)])
+    base = torch.tensor([ARM_SPEED, 0.0, 0.0, 0.0], dtype=torch.float64)
+    command = base + (signs[:, None, None] * d_command[index]).transpose(0, 1)
+    mu = ARM_MU + signs * d_mu[index]
+    vehicle_state = vehicle + signs[:, None] * d_vehicle[index]
+    n = len(signs)
+    for x in (command, mu, vehicle_state):
+        x.requires_grad_(True)
+    traj = rollout_push(
+        vehicle_state, thrust.expand(n, 4), cube.expand(n, 13), command, mu, sim=sim, assets=assets
+    )
+    objective = traj.object[-1, :, 0] + 0.3 * traj.object[-1, :, 1]
+    objective[0].backward()
+    fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]).detach() / (2 * EPS)
+    ad = (
+        (command.grad[:, 0][None] * d_command).sum((1, 2))
+        + mu.grad[0] * d_mu
+        + (vehicle_state.grad[0][None] * d_vehicle).sum(1)
+    )
+    grads = (command.grad, mu.grad, vehicle_state.grad)
+    return {
+        "object_moved": (traj.object[-1, 0, 0] - cube[0, 0]).item(),
+        "grad_mu": mu.grad[0].item(),
+        "grad_command_x_first": command.grad[0, 0, 0].item(),
+        "ad": ad.tolist(),
+        "fd": fd.tolist(),
+        "rel_err_fd": ((ad - fd).abs() / fd.abs().max()).max().item(),
+        "finite": all(bool(torch.isfinite(g).all()) for g in grads),
+    }
+
+
 def main() -> None:
     """Both scenarios as one batch of envs (one compilation of the kernels)."""
     sim = SimConfig(precision="f64", cpu_threads=1, substep=SUBSTEP)
@@ -190,4 +261,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--arm-push"]:
+        arm_sim = SimConfig(precision="f64", cpu_threads=1)
+        print(json.dumps({"arm_push": arm_push(arm_sim, load_assets())}))
+    else:
+        main()

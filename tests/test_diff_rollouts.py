@@ -156,3 +156,23 @@ def test_gradients_are_finite_over_random_rollouts_with_contacts():
     assert (traj[-1, :, 2] < 0.8005).float().mean() > 0.9  # they landed or stayed on the table
     for x in inputs:
         assert torch.isfinite(x.grad).all()
+
+
+@pytest.mark.slow
+def test_arm_push_gradients_against_finite_differences():
+    """The vehicle pushing the object with its arm (kernels/diff_push.py): the object's final
+    position against every substep's velocity command, the friction and the vehicle's velocity.
+    Slow: the reverse-mode kernels of the vehicle, the arm contact and the object compile in about
+    6 CPU minutes in float64."""
+    run = subprocess.run(
+        [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=3000,
+    )
+    push = json.loads(run.stdout.strip().splitlines()[-1])["arm_push"]
+    assert push["object_moved"] > 0.01  # m over the checked 0.2 s: pushed throughout
+    assert push["finite"]
+    assert push["rel_err_fd"] < 1e-6
+    assert push["grad_mu"] < 0  # more friction, a shorter push
