@@ -31,9 +31,8 @@ import taichi as ti
 
 from . import collide, diff_topology, dynamics, scene
 from . import contact_laws as law
-from .bodies import Bodies, Body
 from .constants import NUM_PLANES
-from .geometry import inv_inertia_world, mat3, quat_to_mat, vec3, vec4
+from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 
 STATE_SIZE = 30
@@ -104,8 +103,6 @@ class PushRollout:
         self.arm_offset = ti.field(float, shape=(k, n))  # closest: t minus its closed form
         self.arm_interior = ti.field(ti.i32, shape=(k, n))  # closest: t inside (0, 1)
         self.unsupported = ti.field(ti.i32, shape=n)
-        # what dynamics.apply_rotors_and_forces reads from a world
-        self.object_force = ti.Vector.field(3, float, shape=n)  # zero: the object is done here
         self.motor_alpha = 1.0 - math.exp(-params.solver.substep / params.motor_time_constant)
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.table_top = 2.0 * params.table_half[2]
@@ -333,22 +330,34 @@ class PushRollout:
 
     @ti.kernel
     def forces(self, t: ti.i32, mode: ti.i32):
-        """Controller, motors, gravity, external force: the velocities before contact."""
+        """Controller, motors, gravity, external force: the velocities before contact
+        (dynamics.vehicle_forces and object_forces, the laws of dynamics.apply_rotors_and_forces,
+        on plain vectors). No local here is reassigned: in float32, Taichi 1.7.4's reverse mode
+        of this kernel gave zero adjoints for the velocities when they were (the Bodies struct,
+        or a local loaded from a field and overwritten in a static branch); float64 was right."""
         for i_b in range(self.num_envs):
-            bodies = self._bodies(t, i_b)
-            thrust = self.thrust[t, i_b]
             if ti.static(self.simulate_vehicle):
-                bodies, thrust = dynamics.apply_rotors_and_forces(
-                    self, i_b, bodies, thrust, self.command[t, i_b], mode
-                )
+                v_vel, v_omega, thrust = dynamics.vehicle_forces(
+                    self.p, self.motor_alpha, self.v_quat[t, i_b], self.v_vel[t, i_b],
+                    self.v_omega[t, i_b], self.thrust[t, i_b], self.command[t, i_b], mode,
+                )  # fmt: skip
+                self.thrust[t + 1, i_b] = thrust
+                self.s_v_vel[t, 0, i_b] = v_vel
+                self.s_v_omega[t, 0, i_b] = v_omega
+            else:
+                self.thrust[t + 1, i_b] = self.thrust[t, i_b]
+                self.s_v_vel[t, 0, i_b] = self.v_vel[t, i_b]
+                self.s_v_omega[t, 0, i_b] = self.v_omega[t, i_b]
             if ti.static(self.simulate_object):
-                cube = self._bodies(t, i_b).object
-                bodies.object = _object_forces(self.p, cube, self.force[t, i_b], self.mass[i_b])
-            self.thrust[t + 1, i_b] = thrust
-            self.s_v_vel[t, 0, i_b] = bodies.vehicle.vel
-            self.s_v_omega[t, 0, i_b] = bodies.vehicle.omega
-            self.s_o_vel[t, 0, i_b] = bodies.object.vel
-            self.s_o_omega[t, 0, i_b] = bodies.object.omega
+                o_vel, o_omega = dynamics.object_forces(
+                    self.p, self.o_quat[t, i_b], self.o_vel[t, i_b], self.o_omega[t, i_b],
+                    self.force[t, i_b], self.mass[i_b],
+                )  # fmt: skip
+                self.s_o_vel[t, 0, i_b] = o_vel
+                self.s_o_omega[t, 0, i_b] = o_omega
+            else:
+                self.s_o_vel[t, 0, i_b] = self.o_vel[t, i_b]
+                self.s_o_omega[t, 0, i_b] = self.o_omega[t, i_b]
             self.lam_table[t, 0, i_b] = ti.Vector.zero(float, LAM_TABLE)
             self.lam_arm[t, 0, i_b] = ti.Vector.zero(float, LAM_ARM)
 
@@ -357,21 +366,16 @@ class PushRollout:
         """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
         for i_b in range(self.num_envs):
             mass = self.mass[i_b]
-            bodies = self._bodies(t, i_b)
-            rot_o = quat_to_mat(bodies.object.quat)
+            pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
+            rot_o = quat_to_mat(self.o_quat[t, i_b])
             inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
-            bodies.object.rot = rot_o
-            bodies.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / inertia_o)
-            rot_v = quat_to_mat(bodies.vehicle.quat)
-            bodies.vehicle.rot = rot_v
-            bodies.vehicle.inv_inertia = inv_inertia_world(
-                rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia)
-            )
+            inv_inertia_o = inv_inertia_world(rot_o, 1.0 / inertia_o)
+            rot_v = quat_to_mat(self.v_quat[t, i_b])
+            inv_inertia_v = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
             v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
             v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
             lam_t = self.lam_table[t, it, i_b]
             lam_a = self.lam_arm[t, it, i_b]
-            pos_o = bodies.object.pos
             zero = vec3(0.0)
             inv_mass_o = 1.0 / mass
             count_t, points_t, depths_t, n_t = self.table_contact.geometry(
@@ -379,17 +383,18 @@ class PushRollout:
             )
             if count_t > 0:
                 v_o, w_o, _v, _w, lam_t = _manifold_sweep(
-                    v_o, w_o, zero, zero, inv_mass_o, 0.0, bodies.object.inv_inertia, mat3(0.0),
+                    v_o, w_o, zero, zero, inv_mass_o, 0.0, inv_inertia_o, mat3(0.0),
                     pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
                     self.p.solver,
                 )  # fmt: skip
             if ti.static(self.simulate_vehicle):
-                count_a, points_a, depths_a, n_a = self._arm_geometry(t, i_b, bodies)
+                count_a, points_a, depths_a, n_a = self._arm_geometry(
+                    t, i_b, pos_v, rot_v, pos_o, rot_o
+                )
                 if count_a > 0:
                     v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
                         v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
-                        bodies.vehicle.inv_inertia, bodies.object.inv_inertia,
-                        bodies.vehicle.pos, pos_o, count_a, points_a, depths_a, n_a,
+                        inv_inertia_v, inv_inertia_o, pos_v, pos_o, count_a, points_a, depths_a, n_a,
                         self.p.mu_vehicle_object, lam_a, self.p.solver,
                     )  # fmt: skip
             self.s_v_vel[t, it + 1, i_b] = v_v
@@ -401,59 +406,43 @@ class PushRollout:
 
     @ti.kernel
     def integrate(self, t: ti.i32):
-        """Semi-implicit Euler from the solved velocities: the state at t + 1."""
+        """Semi-implicit Euler from the solved velocities: the state at t + 1 (as
+        dynamics.integrate_positions, on plain vectors: through the Bodies struct, Taichi 1.7.4's
+        reverse mode of this kernel gave NaN position adjoints in float32)."""
         for i_b in range(self.num_envs):
             last = ti.static(self.p.solver.iterations)
-            bodies = self._bodies(t, i_b)
+            dt = ti.static(self.p.solver.substep)
             if ti.static(self.simulate_vehicle):
-                bodies.vehicle.vel = self.s_v_vel[t, last, i_b]
-                bodies.vehicle.omega = self.s_v_omega[t, last, i_b]
+                vel = self.s_v_vel[t, last, i_b]
+                omega = self.s_v_omega[t, last, i_b]
+                self.v_pos[t + 1, i_b] = self.v_pos[t, i_b] + dt * vel
+                self.v_quat[t + 1, i_b] = quat_integrate(self.v_quat[t, i_b], omega, dt)
+                self.v_vel[t + 1, i_b] = vel
+                self.v_omega[t + 1, i_b] = omega
+            else:
+                self.v_pos[t + 1, i_b] = self.v_pos[t, i_b]
+                self.v_quat[t + 1, i_b] = self.v_quat[t, i_b]
+                self.v_vel[t + 1, i_b] = self.v_vel[t, i_b]
+                self.v_omega[t + 1, i_b] = self.v_omega[t, i_b]
             if ti.static(self.simulate_object):
-                bodies.object.vel = self.s_o_vel[t, last, i_b]
-                bodies.object.omega = self.s_o_omega[t, last, i_b]
-            moved = dynamics.integrate_positions(bodies, self.p.solver.substep)
-            if ti.static(not self.simulate_vehicle):
-                moved.vehicle = bodies.vehicle
-            if ti.static(not self.simulate_object):
-                moved.object = bodies.object
-            self.v_pos[t + 1, i_b] = moved.vehicle.pos
-            self.v_quat[t + 1, i_b] = moved.vehicle.quat
-            self.v_vel[t + 1, i_b] = moved.vehicle.vel
-            self.v_omega[t + 1, i_b] = moved.vehicle.omega
-            self.o_pos[t + 1, i_b] = moved.object.pos
-            self.o_quat[t + 1, i_b] = moved.object.quat
-            self.o_vel[t + 1, i_b] = moved.object.vel
-            self.o_omega[t + 1, i_b] = moved.object.omega
+                vel = self.s_o_vel[t, last, i_b]
+                omega = self.s_o_omega[t, last, i_b]
+                self.o_pos[t + 1, i_b] = self.o_pos[t, i_b] + dt * vel
+                self.o_quat[t + 1, i_b] = quat_integrate(self.o_quat[t, i_b], omega, dt)
+                self.o_vel[t + 1, i_b] = vel
+                self.o_omega[t + 1, i_b] = omega
+            else:
+                self.o_pos[t + 1, i_b] = self.o_pos[t, i_b]
+                self.o_quat[t + 1, i_b] = self.o_quat[t, i_b]
+                self.o_vel[t + 1, i_b] = self.o_vel[t, i_b]
+                self.o_omega[t + 1, i_b] = self.o_omega[t, i_b]
 
     @ti.func
-    def _bodies(self, t, i_b):
-        """The bodies of env i_b at substep t (rot and inv_inertia zero until computed)."""
-        vehicle = Body(
-            pos=self.v_pos[t, i_b],
-            quat=self.v_quat[t, i_b],
-            vel=self.v_vel[t, i_b],
-            omega=self.v_omega[t, i_b],
-            rot=mat3(0.0),
-            inv_inertia=mat3(0.0),
-        )
-        cube = Body(
-            pos=self.o_pos[t, i_b],
-            quat=self.o_quat[t, i_b],
-            vel=self.o_vel[t, i_b],
-            omega=self.o_omega[t, i_b],
-            rot=mat3(0.0),
-            inv_inertia=mat3(0.0),
-        )
-        return Bodies(vehicle=vehicle, object=cube)
-
-    @ti.func
-    def _arm_geometry(self, t, i_b, bodies):
+    def _arm_geometry(self, t, i_b, pos_v, rot_v, pos_o, rot_o):
         """The arm-object manifold of substep t at the bodies' poses: (count, points [2, 3] W,
         depths [2] m, normal object -> vehicle)."""
         half = ti.Vector(self.p.object_half)
         a_b, b_b, radius = self.capsules[0]
-        pos_v, rot_v = bodies.vehicle.pos, bodies.vehicle.rot
-        pos_o, rot_o = bodies.object.pos, bodies.object.rot
         cap_a = pos_v + rot_v @ ti.Vector(a_b)
         cap_b = pos_v + rot_v @ ti.Vector(b_b)
         a_l = rot_o.transpose() @ (cap_a - pos_o)
@@ -522,24 +511,6 @@ def _closest_t(a_l: vec3, ab: vec3, clamp: vec3, half: vec3, offset):
             num += (a_l[c] - clamp[c] * half[c]) * ab[c]
     den = ti.max(_clamped_length_sq(ab, clamp), SAFE_NORM_SQ)
     return -num / den + offset
-
-
-@ti.func
-def _object_forces(p: ti.template(), cube, force: vec3, mass):
-    """dynamics.apply_rotors_and_forces for the object, with its mass (kg) a variable: gravity,
-    the external force (N), the gyroscopic term; fills in rot and inv_inertia."""
-    out = cube
-    dt = p.solver.substep
-    g = vec3(0.0, 0.0, -p.gravity)
-    inertia = ti.Vector(p.object_inertia) * (mass / p.object_mass)
-    rot = quat_to_mat(cube.quat)
-    out.vel = cube.vel + dt * (force / mass + g)
-    omega_b = rot.transpose() @ cube.omega
-    omega_b -= dt * omega_b.cross(inertia * omega_b) / inertia
-    out.omega = rot @ omega_b
-    out.rot = rot
-    out.inv_inertia = inv_inertia_world(rot, 1.0 / inertia)
-    return out
 
 
 @ti.func

@@ -14,50 +14,75 @@ def apply_rotors_and_forces(world: ti.template(), i_b, bodies, rotor_thrust: vec
     gyroscopic terms on the velocities of `bodies`; refreshes each body's rotation and world
     inverse inertia. Returns (bodies, rotor thrusts N)."""
     out = bodies
-    dt = world.p.solver.substep
-    g = vec3(0.0, 0.0, -world.p.gravity)
-    inertia_v = ti.Vector(world.p.vehicle_inertia)
+    p = world.p
+    vel_v, omega_v, thrust = vehicle_forces(
+        p, world.motor_alpha, bodies.vehicle.quat, bodies.vehicle.vel, bodies.vehicle.omega,
+        rotor_thrust, cmd, mode,
+    )  # fmt: skip
+    out.vehicle.vel = vel_v
+    out.vehicle.omega = omega_v
     rot_v = quat_to_mat(bodies.vehicle.quat)
-    omega_body = rot_v.transpose() @ bodies.vehicle.omega
-    thrust_des = ti.min(ti.max(cmd, world.p.thrust_min), world.p.thrust_max)
+    out.vehicle.rot = rot_v
+    out.vehicle.inv_inertia = inv_inertia_world(rot_v, 1.0 / ti.Vector(p.vehicle_inertia))
+    vel_o, omega_o = object_forces(
+        p, bodies.object.quat, bodies.object.vel, bodies.object.omega, world.object_force[i_b],
+        p.object_mass,
+    )  # fmt: skip
+    out.object.vel = vel_o
+    out.object.omega = omega_o
+    rot_o = quat_to_mat(bodies.object.quat)
+    out.object.rot = rot_o
+    out.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / ti.Vector(p.object_inertia))
+    return out, thrust
+
+
+@ti.func
+def vehicle_forces(
+    p: ti.template(), motor_alpha, quat, vel, omega, rotor_thrust: vec4, cmd: vec4, mode
+):
+    """The vehicle's part of a substep's forces on plain vectors (W frame): controller (per
+    `mode`), motor lag (motor_alpha = 1 - exp(-dt / tau)), rotor wrench, gravity and Euler's
+    equations. Returns (velocity m/s, angular velocity rad/s, rotor thrusts N)."""
+    dt = p.solver.substep
+    g = vec3(0.0, 0.0, -p.gravity)
+    inertia_v = ti.Vector(p.vehicle_inertia)
+    rot_v = quat_to_mat(quat)
+    omega_body = rot_v.transpose() @ omega
+    thrust_des = ti.min(ti.max(cmd, p.thrust_min), p.thrust_max)
     if mode != MODE_THRUST:
         vel_cmd = cmd
         if mode == MODE_ACTION:
-            vel_cmd = quadrotor.action_to_velocity_command(cmd, world.p.action)
+            vel_cmd = quadrotor.action_to_velocity_command(cmd, p.action)
         vel_des = quadrotor.yaw_frame_to_world(rot_v, vel_cmd.xyz)
         collective, torque = quadrotor.lee_velocity_control(
-            rot_v,
-            bodies.vehicle.vel,
-            omega_body,
-            vel_des,
-            vel_cmd[3],
-            world.p.vehicle_mass,
-            world.p.gravity,
-            inertia_v,
-            world.p.controller,
-        )
+            rot_v, vel, omega_body, vel_des, vel_cmd[3], p.vehicle_mass, p.gravity, inertia_v,
+            p.controller,
+        )  # fmt: skip
         thrust_des = quadrotor.allocate(
-            collective, torque, ti.Matrix(world.p.alloc_inv), world.p.thrust_min, world.p.thrust_max
+            collective, torque, ti.Matrix(p.alloc_inv), p.thrust_min, p.thrust_max
         )
-    thrust = quadrotor.motor_lag(rotor_thrust, thrust_des, world.motor_alpha)
-    collective, torque_body = quadrotor.rotor_wrench(thrust, ti.Matrix(world.p.alloc))
+    thrust = quadrotor.motor_lag(rotor_thrust, thrust_des, motor_alpha)
+    collective, torque_body = quadrotor.rotor_wrench(thrust, ti.Matrix(p.alloc))
     b3 = vec3(rot_v[0, 2], rot_v[1, 2], rot_v[2, 2])
-    out.vehicle.vel += dt * (collective / world.p.vehicle_mass * b3 + g)
+    vel_new = vel + dt * (collective / p.vehicle_mass * b3 + g)
     # Euler's equations in the body frame, then back to W.
     omega_body += dt * (torque_body - omega_body.cross(inertia_v * omega_body)) / inertia_v
-    out.vehicle.omega = rot_v @ omega_body
-    out.vehicle.rot = rot_v
-    out.vehicle.inv_inertia = inv_inertia_world(rot_v, 1.0 / inertia_v)
-    # object: gravity and the external force; its inertia may be anisotropic in general
-    inertia_o = ti.Vector(world.p.object_inertia)
-    rot_o = quat_to_mat(bodies.object.quat)
-    out.object.vel += dt * (world.object_force[i_b] / world.p.object_mass + g)
-    omega_o = rot_o.transpose() @ bodies.object.omega
+    return vel_new, rot_v @ omega_body, thrust
+
+
+@ti.func
+def object_forces(p: ti.template(), quat, vel, omega, force, mass):
+    """The object's part of a substep's forces on plain vectors (W frame): gravity, the external
+    force (N, at its centre) and the gyroscopic term, for a mass (kg) that scales the inertia
+    (its assets' mass: the forward simulator's). Returns (velocity m/s, angular velocity rad/s)."""
+    dt = p.solver.substep
+    g = vec3(0.0, 0.0, -p.gravity)
+    inertia_o = ti.Vector(p.object_inertia) * (mass / p.object_mass)
+    rot_o = quat_to_mat(quat)
+    vel_new = vel + dt * (force / mass + g)
+    omega_o = rot_o.transpose() @ omega
     omega_o -= dt * omega_o.cross(inertia_o * omega_o) / inertia_o
-    out.object.omega = rot_o @ omega_o
-    out.object.rot = rot_o
-    out.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / inertia_o)
-    return out, thrust
+    return vel_new, rot_o @ omega_o
 
 
 @ti.func
