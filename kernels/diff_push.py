@@ -3,9 +3,11 @@
 One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`, one
 kernel launch each), so Taichi's reverse-mode kernels (`substep.grad`) give exact adjoints of the
 discrete dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py).
-The laws are those of `World.advance`: `dynamics.apply_rotors_and_forces` for the vehicle (with
-the object's mass a per-env parameter here), the contact manifolds of `scene.collide_env` and the
-sequential-impulse sweeps of `ContactSet.solve`, then semi-implicit Euler.
+The laws are those of `World.advance`: `dynamics.vehicle_forces` and `object_forces` (what
+`apply_rotors_and_forces` computes, with the object's mass a per-env parameter here), the contact
+manifolds of `scene.collide_env` and the sequential-impulse sweeps of `ContactSet.solve`, then
+semi-implicit Euler. The substep runs as three kernels, `forces`, `sweep` (once per solver
+iteration) and `integrate`, each small enough to compile quickly in reverse mode.
 
 Contacts. Two manifolds are simulated, in the forward solver's order: the object on the table top
 and the arm (capsule 0) on the object. Their topology is split from their geometry:

@@ -14,25 +14,24 @@ def apply_rotors_and_forces(world: ti.template(), i_b, bodies, rotor_thrust: vec
     gyroscopic terms on the velocities of `bodies`; refreshes each body's rotation and world
     inverse inertia. Returns (bodies, rotor thrusts N)."""
     out = bodies
-    p = world.p
     vel_v, omega_v, thrust = vehicle_forces(
-        p, world.motor_alpha, bodies.vehicle.quat, bodies.vehicle.vel, bodies.vehicle.omega,
+        world.p, world.motor_alpha, bodies.vehicle.quat, bodies.vehicle.vel, bodies.vehicle.omega,
         rotor_thrust, cmd, mode,
     )  # fmt: skip
     out.vehicle.vel = vel_v
     out.vehicle.omega = omega_v
     rot_v = quat_to_mat(bodies.vehicle.quat)
     out.vehicle.rot = rot_v
-    out.vehicle.inv_inertia = inv_inertia_world(rot_v, 1.0 / ti.Vector(p.vehicle_inertia))
+    out.vehicle.inv_inertia = inv_inertia_world(rot_v, 1.0 / ti.Vector(world.p.vehicle_inertia))
     vel_o, omega_o = object_forces(
-        p, bodies.object.quat, bodies.object.vel, bodies.object.omega, world.object_force[i_b],
-        p.object_mass,
+        world.p, bodies.object.quat, bodies.object.vel, bodies.object.omega, world.object_force[i_b],
+        world.p.object_mass,
     )  # fmt: skip
     out.object.vel = vel_o
     out.object.omega = omega_o
     rot_o = quat_to_mat(bodies.object.quat)
     out.object.rot = rot_o
-    out.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / ti.Vector(p.object_inertia))
+    out.object.inv_inertia = inv_inertia_world(rot_o, 1.0 / ti.Vector(world.p.object_inertia))
     return out, thrust
 
 
