@@ -54,7 +54,9 @@ def lee_velocity_control(
     tan_max_tilt = gains.tan_max_tilt
     force = mass * (k_vel * (vel_des - vel) + vec3(0.0, 0.0, gravity))
     force[2] = ti.max(force[2], 0.2 * mass * gravity)
-    horizontal = ti.sqrt(force[0] * force[0] + force[1] * force[1])
+    # (the floor under the square keeps its reverse-mode derivative finite when the horizontal
+    # force is exactly 0; it does not change the limit's outcome: limit >= 0.2 m g tan > 0)
+    horizontal = ti.sqrt(ti.max(force[0] * force[0] + force[1] * force[1], 1e-30))
     limit = force[2] * tan_max_tilt
     if horizontal > limit:
         force[0] *= limit / horizontal
