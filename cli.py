@@ -416,6 +416,98 @@ def curves(
     typer.echo(f"wrote {out}")
 
 
+@app.command()
+def identify(
+    observation: Path | None = typer.Argument(
+        None, help="observed push, CSV or NPZ (columns: see `aerialpush.identify.COLUMNS`)"
+    ),
+    simulate: float | None = typer.Option(
+        None, help="instead of a file: simulate the documented push at this friction"
+    ),
+    simulate_mass: float | None = typer.Option(None, help="kg, the simulated object's mass"),
+    noise: float = typer.Option(0.0, help="m, Gaussian noise on the simulated positions"),
+    seed: int = typer.Option(0, help="the simulated noise's seed (trial k uses seed + k)"),
+    trials: int = typer.Option(1, help="simulated trials (--simulate): the 1-sigma coverage"),
+    mass: bool = typer.Option(False, "--mass", help="estimate the object's mass too"),
+    out: Path | None = typer.Option(None, help="JSON with the estimate (key 'friction')"),
+    plot: Path | None = typer.Option(None, help="PNG of observed vs fitted trajectory"),
+    save_observation: Path | None = typer.Option(
+        None, help="write the (first) simulated observation as CSV or NPZ"
+    ),
+) -> None:
+    """Estimate the table's friction (and the object's mass) from a push, by gradient descent
+    through the differentiable simulator."""
+    import math
+
+    from aerialpush.atomic_io import check_writable, write_json_atomic
+    from aerialpush.identify import fit as id_fit
+    from aerialpush.identify.observation import load_observation
+    from aerialpush.identify.observation import save_observation as write_observation
+    from aerialpush.identify.plot import plot_fit
+
+    try:
+        if (observation is None) == (simulate is None):
+            raise ValueError("give an observation file or --simulate MU (one of them)")
+        if simulate is not None and not 0 < simulate <= 1.5:
+            raise ValueError(f"--simulate must be in (0, 1.5], got {simulate}")
+        if not (math.isfinite(noise) and noise >= 0):
+            raise ValueError(f"--noise must be >= 0 m, got {noise}")
+        if simulate_mass is not None and not simulate_mass > 0:
+            raise ValueError(f"--simulate-mass must be > 0 kg, got {simulate_mass}")
+        if trials < 1 or (trials > 1 and simulate is None):
+            raise ValueError("--trials must be >= 1, and above 1 only with --simulate")
+        for path in (out, plot, save_observation):
+            if path is not None:
+                check_writable(path)
+        config = id_fit.IdentifyConfig(estimate_mass=mass)
+        results, first = [], None
+        for k in range(trials):
+            if simulate is not None:
+                seen = id_fit.simulate_observation(simulate, simulate_mass, noise, seed + k)
+            else:
+                seen = load_observation(observation)
+            if first is None:
+                first = seen
+                if save_observation is not None:
+                    write_observation(seen, save_observation)
+            results.append(id_fit.identify(seen, config))
+            r = results[-1]
+            line = f"friction {r.friction:.4f} +- {r.friction_sigma:.4f}"
+            if mass:
+                line += f", mass {r.mass:.4f} +- {r.mass_sigma:.4f} kg"
+            typer.echo(
+                f"{line}; rms error {1000 * r.rms_error:.2f} mm; {r.seconds:.1f} s, "
+                f"{r.rollouts} rollouts of {id_fit.BATCH} envs"
+            )
+    except ValueError as e:  # ObservationError included: a bad file, or an unidentifiable push
+        _fail(str(e))
+    payload = {"friction": results[0].friction, "result": results[0].summary()}
+    if simulate is not None:
+        payload["true_friction"] = simulate
+        payload["noise"] = noise
+        if trials > 1:
+            hits = [abs(r.friction - simulate) <= r.friction_sigma for r in results]
+            errors = [abs(r.friction - simulate) for r in results]
+            payload["trials"] = {
+                "count": trials,
+                "coverage_1sigma": sum(hits) / trials,
+                "max_abs_error": max(errors),
+                "mean_seconds": sum(r.seconds for r in results) / trials,
+                "estimates": [r.friction for r in results],
+                "sigmas": [r.friction_sigma for r in results],
+            }
+            typer.echo(
+                f"{trials} trials: 1-sigma coverage {100 * sum(hits) / trials:.0f} %, "
+                f"max |error| {max(errors):.4f}"
+            )
+    if out is not None:
+        write_json_atomic(out, payload)
+        typer.echo(f"wrote {out}")
+    if plot is not None:
+        plot_fit(first, results[0], plot, truth=simulate)
+        typer.echo(f"wrote {plot}")
+
+
 def main() -> None:
     app()
 

@@ -265,7 +265,8 @@ def capsule_box_topology(a_l: vec3, b_l: vec3, radius, half: vec3, margin):
 
     The segment point closest to the box is found by golden-section search on the convex distance
     (plus both ends). Returns (kind CAPSULE_*, face axis (-1 unless CAPSULE_FACE), face sign,
-    t_best, sources [2] of the face contact's two segment parameters (T_*; T_ABSENT for none)).
+    t_best, the distance from the segment point at t_best to the box (m), sources [2] of the face
+    contact's two segment parameters (T_*; T_ABSENT for none)).
     """
     ab = b_l - a_l
     lo = 0.0
@@ -336,7 +337,7 @@ def capsule_box_topology(a_l: vec3, b_l: vec3, radius, half: vec3, margin):
                 src0, src1 = T_BEST, T_BEST
             sources[0] = src0
             sources[1] = src1 if t1 - t0 > 1e-6 else T_ABSENT
-    return kind, face_axis, sgn, t_best, sources
+    return kind, face_axis, sgn, t_best, dist, sources
 
 
 @ti.func
@@ -367,7 +368,7 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
     a_l = rot_box.transpose() @ (a - c_box)
     b_l = rot_box.transpose() @ (b - c_box)
     ab = b_l - a_l
-    kind, axis, sgn, t_best, sources = capsule_box_topology(a_l, b_l, radius, half, margin)
+    kind, axis, sgn, t_best, dist, sources = capsule_box_topology(a_l, b_l, radius, half, margin)
     normal_l = vec3(0.0, 0.0, 1.0)
     if kind == CAPSULE_FACE:
         normal_l = vec3(0.0, 0.0, 0.0)
@@ -384,7 +385,6 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
     elif kind == CAPSULE_CLOSEST:
         p = a_l + t_best * ab
         q = ti.min(ti.max(p, -half), half)
-        dist = ti.sqrt(_point_box_distance_sq(p, half))
         normal_l = (p - q) / dist
         pw = c_box + rot_box @ q
         for c in ti.static(range(3)):

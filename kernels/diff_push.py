@@ -276,7 +276,7 @@ class PushRollout:
         b_l = rot_o.transpose() @ (cap_b - pos_o)
         ab = b_l - a_l
         margin = self.p.solver.contact_margin
-        kind, axis, sgn, t_best, sources = collide.capsule_box_topology(
+        kind, axis, sgn, t_best, _dist, sources = collide.capsule_box_topology(
             a_l, b_l, radius, half, margin
         )
         bad = 0

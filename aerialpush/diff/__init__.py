@@ -6,7 +6,14 @@ gradients with respect to the initial state, every substep's external force, the
 mass, through Taichi's reverse-mode kernels over time-indexed state (kernels/diff_cube.py).
 `rollout_vehicle(initial_state, rotor_thrust, command, mode)` simulates the vehicle in free flight
 (no contacts) and returns its states and rotor thrusts, differentiable in the initial state and
-every substep's command (kernels/diff_vehicle.py). Vehicle-object contact is not differentiable yet.
+every substep's command (kernels/diff_vehicle.py). `rollout_push(vehicle_state, rotor_thrust,
+object_state, command, friction, object_mass, object_force, mode)` simulates both, the arm pushing
+the object on the table, and returns a `PushTrajectory` (vehicle [S + 1, N, 13], rotor thrusts
+[S + 1, N, 4], object [S + 1, N, 13]) differentiable in every input (kernels/diff_push.py).
+Gradients are checked against central differences in float64 (tests/diff_gradcheck.py); in
+float32 the forward pass agrees with the simulator (1e-5 m over 200 substeps), but through the
+arm contact Taichi 1.7.4's reverse mode gives some float32 adjoints as exactly zero (the object's
+angular velocity), so gradient-based work (`aerialpush identify`) runs in float64.
 
 What the gradient is where the dynamics is not smooth
 ----------------------------------------------------
@@ -38,6 +45,15 @@ laws, so the simulator's physics is unchanged unless smoothing is asked for.
 """
 
 from aerialpush.diff.cube import cube_rollout_kernels, rollout_cube
+from aerialpush.diff.push import PushTrajectory, push_rollout_kernels, rollout_push
 from aerialpush.diff.vehicle import rollout_vehicle, vehicle_rollout_kernels
 
-__all__ = ["cube_rollout_kernels", "rollout_cube", "rollout_vehicle", "vehicle_rollout_kernels"]
+__all__ = [
+    "PushTrajectory",
+    "cube_rollout_kernels",
+    "push_rollout_kernels",
+    "rollout_cube",
+    "rollout_push",
+    "rollout_vehicle",
+    "vehicle_rollout_kernels",
+]

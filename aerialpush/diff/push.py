@@ -32,6 +32,7 @@ class PushTrajectory:
     vehicle: torch.Tensor  # [S + 1, N, 13] position m, quaternion (w, x, y, z), velocity m/s, rad/s
     rotor_thrust: torch.Tensor  # [S + 1, N, 4] N
     object: torch.Tensor  # [S + 1, N, 13]
+    unsupported: torch.Tensor  # [N] int64, substeps with a contact the rollout does not simulate
 
 
 def push_rollout_kernels(
@@ -48,9 +49,7 @@ def push_rollout_kernels(
     params = world_params(assets or load_assets(), sim)
     key = (num_envs, segment, params, simulate_vehicle, simulate_object)
     if key not in _kernels:
-        _kernels[key] = kp.PushRollout(
-            num_envs, segment, params, simulate_vehicle, simulate_object
-        )
+        _kernels[key] = kp.PushRollout(num_envs, segment, params, simulate_vehicle, simulate_object)
     return _kernels[key]
 
 
@@ -88,6 +87,7 @@ def rollout_push(
     sim: SimConfig | None = None,
     assets: SceneAssets | None = None,
     segment: int = DEFAULT_SEGMENT,
+    on_unsupported: str = "raise",
 ) -> PushTrajectory:
     """Simulate N envs of the vehicle, its arm and the object for S substeps, with gradients.
 
@@ -104,6 +104,9 @@ def rollout_push(
         sim: substep, solver and precision (the process's Taichi precision is fixed by its first
             call, see `runtime.init_taichi`); assets: the scene; segment: substeps per
             checkpointed segment (memory and compilation are per segment length, not per S).
+        on_unsupported: "raise" (a ValueError, see below) or "report" (the trajectory's
+            `unsupported` counts say which envs met such a contact; their states and gradients
+            are then those of a rollout that ignored it).
 
     Returns:
         A `PushTrajectory` connected to autograd: `loss.backward()` gives the gradients with
@@ -114,6 +117,8 @@ def rollout_push(
     sim = sim or SimConfig()
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if on_unsupported not in ("raise", "report"):
+        raise ValueError(f"on_unsupported must be 'raise' or 'report', got {on_unsupported!r}")
     if isinstance(segment, bool) or not isinstance(segment, int) or segment < 1:
         raise ValueError(f"segment must be an integer >= 1, got {segment!r}")
     if not isinstance(vehicle_state, torch.Tensor) or vehicle_state.dim() != 2:
@@ -150,11 +155,17 @@ def rollout_push(
     )
     inputs = torch.cat([command.to(dtype), object_force.to(dtype)], 2)
     params = torch.stack([friction.to(dtype), object_mass.to(dtype)], 1)
-    states = SegmentedRollout.apply(
-        state, inputs, params, kernels, MODES[mode], _raise_unsupported
-    )
+    counts = torch.zeros(n, dtype=torch.int64)
+
+    def handle(unsupported: torch.Tensor) -> None:
+        counts.copy_(unsupported)
+        if on_unsupported == "raise":
+            _raise_unsupported(unsupported)
+
+    states = SegmentedRollout.apply(state, inputs, params, kernels, MODES[mode], handle)
     return PushTrajectory(
         vehicle=states[..., kp.VEHICLE_STATE : kp.THRUST],
         rotor_thrust=states[..., kp.THRUST : kp.OBJECT_STATE],
         object=states[..., kp.OBJECT_STATE :],
+        unsupported=counts,
     )

@@ -24,7 +24,9 @@ def _segments(num_substeps: int, segment: int) -> list[tuple[int, int]]:
 
 def _run_segment(kernels, states, inputs, params, start, steps, mode) -> int:
     """Load the segment's first state and run it forward; returns the envs' unsupported count."""
-    kernels.load(states[start].contiguous(), inputs[start : start + steps].contiguous(), params, steps)
+    kernels.load(
+        states[start].contiguous(), inputs[start : start + steps].contiguous(), params, steps
+    )
     for t in range(steps):
         kernels.classify(t)
         kernels.substep(t, mode)

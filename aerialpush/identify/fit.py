@@ -1,0 +1,333 @@
+"""Friction (and mass) from an observed push: least squares on the cube's trajectory through the
+differentiable rollout, L-BFGS from several starting guesses batched as envs, and a 1-sigma
+uncertainty from the Gauss-Newton curvature of the loss."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import torch
+
+from aerialpush.assets_io import SceneAssets, load_assets, world_params
+from aerialpush.config import SimConfig
+from aerialpush.diff.push import rollout_push
+from aerialpush.identify.observation import ObservationError, PushObservation
+from aerialpush.identify.profile import PushProfile
+
+
+@dataclass(frozen=True)
+class IdentifyConfig:
+    """How `identify` fits; the physics is `sim`'s (float64: the gradient checks' precision; the
+    process's Taichi precision is fixed by its first use)."""
+
+    estimate_mass: bool = False  # fit the object's mass (kg) as well as the friction
+    # starting friction of each batched fit (one env each): log-spaced over the pushable range
+    guesses: tuple[float, ...] = (0.04, 0.06, 0.09, 0.13, 0.19, 0.28, 0.41, 0.6, 0.88)
+    mass_guess: float = 0.0  # kg, the starting mass; 0: the assets' mass
+    iterations: int = 12  # quasi-Newton iterations, one rollout and its backward pass each
+    max_step: float = 0.5  # the largest step in log friction (and log mass) per iteration
+    tolerance: float = 2e-5  # stop when the best fit's step in log friction is below this
+    yaw_length: float = 0.05  # m per rad: the yaw error's weight (the cube's half edge)
+    min_displacement: float = 0.002  # m: a cube that moves less leaves the friction unidentifiable
+    sim: SimConfig = SimConfig(precision="f64", cpu_threads=1)
+    profile: PushProfile = PushProfile()  # where the vehicle starts relative to the cube
+
+    def __post_init__(self):
+        if not self.guesses or any(not g > 0 for g in self.guesses):
+            raise ValueError(f"guesses must be > 0, got {self.guesses}")
+        if len(self.guesses) > BATCH:
+            raise ValueError(f"at most {BATCH} guesses, got {len(self.guesses)}")
+        if self.iterations < 1 or not self.max_step > 0 or not self.tolerance > 0:
+            raise ValueError("iterations >= 1, max_step > 0 and tolerance > 0 needed")
+        if self.mass_guess < 0 or self.yaw_length <= 0 or self.min_displacement < 0:
+            raise ValueError("mass_guess >= 0, yaw_length > 0 and min_displacement >= 0 needed")
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """The estimate and what it cost."""
+
+    friction: float
+    friction_sigma: float  # 1-sigma (Gauss-Newton curvature, noise from the residuals)
+    mass: float  # kg (the assets' mass unless estimated)
+    mass_sigma: float | None  # None unless estimate_mass
+    rms_error: float  # m, root mean square of the fit's position residuals
+    noise_estimate: float  # m, the residuals' standard deviation per coordinate
+    seconds: float  # wall time of the fit, including the uncertainty's rollouts
+    rollouts: int  # forward + backward passes of the batch (a backward counted as one forward)
+    env_seconds: float  # simulated seconds summed over envs, backward passes counted as forward
+    guesses: tuple[tuple[float, float], ...]  # (start, end) friction of each batched fit
+    fitted: torch.Tensor  # [T, 3] the cube's fitted x, y (m), yaw (rad) at the samples
+
+    def summary(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k not in ("fitted", "guesses")}
+        out["guesses"] = [list(g) for g in self.guesses]
+        return out
+
+
+BATCH = 9  # envs of every rollout (padded): one compilation serves the fit, its uncertainty
+# (1 + 2 x 4 rows) and the simulation
+
+
+class PushModel:
+    """The observation's push as a function of (friction, mass, cube start x, y) per env."""
+
+    def __init__(self, observation: PushObservation, config: IdentifyConfig, assets: SceneAssets):
+        self.observation = observation
+        self.config = config
+        self.assets = assets
+        self.params = world_params(assets, config.sim)
+        self.dt = config.sim.substep
+        self.substeps = max(1, math.ceil(float(observation.time[-1]) / self.dt - 1e-9))
+        # zero-order hold of the sampled commands onto the substeps
+        starts = torch.arange(self.substeps, dtype=torch.float64) * self.dt
+        index = torch.searchsorted(observation.time, starts + 1e-9, right=True) - 1
+        self.command = observation.command[index.clamp(min=0)]  # [S, 4]
+        # linear interpolation of substep states at the sample times
+        position = observation.time / self.dt
+        self.lower = position.floor().long().clamp(max=self.substeps - 1)
+        self.weight = (position - self.lower).clamp(0.0, 1.0)
+        self.start_yaw = float(observation.cube[0, 2])
+
+    def predict(self, friction, mass, start_xy) -> tuple[torch.Tensor, torch.Tensor]:
+        """[G] friction, [G] kg, [G, 2] m -> ([G, T, 3] the cube's x, y, yaw at the samples,
+        [G] bool: the rollout met a contact it does not simulate, e.g. the cube off the table's
+        edge). G <= BATCH; the rollout's batch is padded to BATCH envs with copies of the first."""
+        used = friction.shape[0]
+        if used > BATCH:
+            raise ValueError(f"at most {BATCH} envs per rollout, got {used}")
+        pad = [0] * (BATCH - used)
+        friction = torch.cat([friction, friction[pad]])
+        mass = torch.cat([mass, mass[pad]])
+        start_xy = torch.cat([start_xy, start_xy[pad]])
+        g = BATCH
+        cube = torch.zeros(g, 13, dtype=torch.float64)
+        half = self.params.object_half[2]
+        cube[:, 2] = self.assets.table_top_z + half
+        cube[:, 3] = math.cos(self.start_yaw / 2)
+        cube[:, 6] = math.sin(self.start_yaw / 2)
+        cube = torch.cat([start_xy, cube[:, 2:]], 1)
+        vehicle = self.config.profile.vehicle_start(
+            self.params, start_xy, self.assets.vehicle_start[2]
+        )
+        thrust = torch.full((g, 4), self.params.vehicle_mass * self.params.gravity / 4)
+        command = self.command[:, None].expand(self.substeps, g, 4)
+        rollout = rollout_push(
+            vehicle, thrust.double(), cube, command, friction, mass, sim=self.config.sim,
+            assets=self.assets, on_unsupported="report",
+        )  # fmt: skip
+        traj = rollout.object
+        lo, w = self.lower, self.weight[None, :, None]
+        pose = torch.cat([traj[..., :2], _yaw(traj[..., 3:7])[..., None]], -1).transpose(0, 1)
+        pose = (1 - w) * pose[:, lo] + w * pose[:, lo + 1]
+        return pose[:used], (rollout.unsupported > 0)[:used]
+
+    def residuals(self, predicted: torch.Tensor) -> torch.Tensor:
+        """[G, T, 3] predicted from the first sample's position -> [G, T, 3] residuals in m
+        (yaw scaled by yaw_length), with the best rigid translation of x, y removed.
+
+        The push is invariant under translating the cube and the vehicle together on the table,
+        so the cube's unknown start (the first sample is as noisy as the others) is fitted in
+        closed form: the mean x, y residual."""
+        error = self.observation.cube[None] - predicted
+        shift = torch.zeros_like(error)
+        shift[..., :2] = error[..., :2].mean(1, keepdim=True)
+        scale = torch.tensor([1.0, 1.0, self.config.yaw_length], dtype=torch.float64)
+        return (error - shift) * scale
+
+    def fitted(self, predicted: torch.Tensor) -> torch.Tensor:
+        """[T, 3] the prediction with the closed-form start translation applied."""
+        error = self.observation.cube - predicted
+        out = predicted.clone()
+        out[:, :2] += error[:, :2].mean(0)
+        return out
+
+    def evaluate(self, friction, mass) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """[G] friction, [G] kg -> ([G] loss m^2, [G, T, 3] prediction, [G] bool unsupported).
+
+        The loss is the mean squared residual plus UNSUPPORTED_PENALTY where the rollout met a
+        contact it does not simulate (e.g. the cube off the table's edge): the line search then
+        steps back."""
+        g = friction.shape[0]
+        start = self.observation.cube[:1, :2].expand(g, 2)
+        predicted, unsupported = self.predict(friction, mass, start)
+        loss = self.residuals(predicted).square().mean((1, 2))
+        return loss + UNSUPPORTED_PENALTY * unsupported.to(loss.dtype), predicted, unsupported
+
+
+UNSUPPORTED_PENALTY = 1.0  # m^2
+
+
+def _yaw(quat: torch.Tensor) -> torch.Tensor:
+    w, x, y, z = quat.unbind(-1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def identify(
+    observation: PushObservation,
+    config: IdentifyConfig | None = None,
+    assets: SceneAssets | None = None,
+) -> IdentifyResult:
+    """Estimate the table's friction (and with `config.estimate_mass` the object's mass).
+
+    Least squares on the cube's trajectory: each guess in `config.guesses` is one env of every
+    rollout and runs its own quasi-Newton descent (BFGS with a backtracking line search) in log
+    friction (and log mass), with the gradient from the differentiable rollout's backward pass;
+    the cube's start is fitted in closed form (`PushModel.residuals`); the guess with the lowest
+    loss wins. Raises ObservationError if the cube never moves by `config.min_displacement`.
+    """
+    config = config or IdentifyConfig()
+    assets = assets or load_assets()
+    moved = observation.displacement()
+    if moved < config.min_displacement:
+        raise ObservationError(
+            f"the cube moves {moved * 1000:.1f} mm at most (< {config.min_displacement * 1000:g}"
+            " mm): the friction is unidentifiable from this trajectory"
+        )
+    began = time.perf_counter()
+    model = PushModel(observation, config, assets)
+    mass0 = config.mass_guess or model.params.object_mass
+    width = 2 if config.estimate_mass else 1
+    x = torch.zeros(len(config.guesses), width, dtype=torch.float64)
+    x[:, 0] = torch.log(torch.tensor(config.guesses, dtype=torch.float64))
+    x[:, 1:] = math.log(mass0)
+    rollouts = 0
+
+    def evaluate(point: torch.Tensor):
+        nonlocal rollouts
+        point = point.clone().requires_grad_(True)
+        friction = torch.exp(point[:, 0])
+        mass = torch.exp(point[:, 1]) if config.estimate_mass else torch.full_like(friction, mass0)
+        loss, _predicted, _unsupported = model.evaluate(friction, mass)
+        (loss.sum() * 1e6).backward()  # in mm^2: well scaled for the line search
+        rollouts += 2  # a backward pass counted as one forward
+        return loss.detach() * 1e6, point.grad
+
+    x, f = _batched_bfgs(evaluate, x, config)
+    best = int(torch.argmin(f))
+    friction = float(torch.exp(x[best, 0]))
+    mass = float(torch.exp(x[best, 1])) if config.estimate_mass else mass0
+    sigma, noise, fitted = _uncertainty(model, friction, mass, config.estimate_mass)
+    rollouts += 1
+    return IdentifyResult(
+        friction=friction,
+        friction_sigma=sigma[0],
+        mass=mass,
+        mass_sigma=sigma[1] if config.estimate_mass else None,
+        rms_error=float((observation.cube[:, :2] - fitted[:, :2]).square().mean().sqrt()),
+        noise_estimate=noise,
+        seconds=time.perf_counter() - began,
+        rollouts=rollouts,
+        env_seconds=rollouts * BATCH * model.substeps * model.dt,
+        guesses=tuple(
+            (float(g), float(torch.exp(e))) for g, e in zip(config.guesses, x[:, 0], strict=True)
+        ),
+        fitted=fitted,
+    )
+
+
+def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig):
+    """Independent BFGS descents, one per row of x [G, P], from one batched evaluation per
+    iteration (`evaluate(x)` -> (loss [G], gradient [G, P])): a row whose trial point fails the
+    Armijo condition keeps its point and shrinks its step. Returns (x, loss)."""
+    g_count, width = x.shape
+    eye = torch.eye(width, dtype=x.dtype)
+    f, grad = evaluate(x)
+    scale = config.max_step / 10 / grad.abs().amax(1).clamp(min=1e-12)
+    inverse = eye.repeat(g_count, 1, 1) * scale[:, None, None]  # a first step of max_step / 10
+    alpha = torch.ones(g_count, dtype=x.dtype)
+    for _ in range(config.iterations):
+        direction = -(inverse @ grad[..., None])[..., 0]
+        norm = direction.norm(dim=1, keepdim=True)
+        direction = direction * (config.max_step / norm.clamp(min=config.max_step))
+        step = alpha[:, None] * direction
+        trial = x + step
+        f_new, grad_new = evaluate(trial)
+        slope = (grad * direction).sum(1)
+        accept = torch.isfinite(f_new) & (f_new <= f + 1e-4 * alpha * slope)
+        y_vec = grad_new - grad
+        sy = (step * y_vec).sum(1)
+        for i in torch.nonzero(accept & (sy > 1e-12)).flatten().tolist():
+            left = eye - torch.outer(step[i], y_vec[i]) / sy[i]
+            inverse[i] = left @ inverse[i] @ left.T + torch.outer(step[i], step[i]) / sy[i]
+        x = torch.where(accept[:, None], trial, x)
+        f = torch.where(accept, f_new, f)
+        grad = torch.where(accept[:, None], grad_new, grad)
+        alpha = torch.where(accept, torch.ones_like(alpha), alpha * 0.3)
+        best = int(torch.argmin(f))
+        if bool(accept[best]) and float(step[best, 0].abs()) < config.tolerance:
+            break
+    return x, f
+
+
+def _uncertainty(model: PushModel, friction: float, mass: float, with_mass: bool):
+    """1-sigma of (friction, mass) from cov = s^2 (J^T J)^-1, J the (start-translation removed)
+    residuals' Jacobian in (friction, [mass]) by central differences (one batched rollout), s^2
+    the residuals' variance with the translation's 2 dof counted. Returns (sigmas, s, fitted
+    [T, 3])."""
+    base = torch.tensor([friction, mass], dtype=torch.float64)
+    steps = torch.tensor([1e-4 * friction, 1e-4 * mass], dtype=torch.float64)
+    names = [0, 1] if with_mass else [0]
+    rows = [base]
+    for i in names:
+        for sign in (1.0, -1.0):
+            row = base.clone()
+            row[i] += sign * steps[i]
+            rows.append(row)
+    theta = torch.stack(rows)
+    with torch.no_grad():
+        _loss, predicted, _unsupported = model.evaluate(theta[:, 0], theta[:, 1])
+    r = model.residuals(predicted)
+    columns = [
+        (r[1 + 2 * k] - r[2 + 2 * k]).flatten() / (2 * steps[i]) for k, i in enumerate(names)
+    ]
+    jac = torch.stack(columns, 1)
+    residual = r[0].flatten()
+    dof = max(residual.numel() - len(names) - 2, 1)
+    s2 = float(residual.square().sum()) / dof
+    cov = s2 * torch.linalg.pinv(jac.T @ jac)
+    sigma = cov.diagonal().clamp(min=0).sqrt().tolist()
+    sigmas = (sigma[0], sigma[1] if with_mass else 0.0)
+    return sigmas, math.sqrt(s2), model.fitted(predicted[0])
+
+
+def simulate_observation(
+    friction: float,
+    mass: float | None = None,
+    noise: float = 0.0,
+    seed: int = 0,
+    profile: PushProfile | None = None,
+    sim: SimConfig | None = None,
+    assets: SceneAssets | None = None,
+) -> PushObservation:
+    """The documented push (`PushProfile`) at `friction` (and mass kg), sampled every
+    profile.sample_interval with Gaussian noise of `noise` m on x, y and noise / yaw_length rad
+    on yaw (IdentifyConfig's yaw weight: the same noise at the cube's corner)."""
+    profile = profile or PushProfile()
+    sim = sim or IdentifyConfig().sim
+    assets = assets or load_assets()
+    times = profile.sample_times()
+    clean = PushObservation(times, torch.zeros(len(times), 3, dtype=torch.float64),
+                            profile.command_at(times))  # fmt: skip
+    config = IdentifyConfig(sim=sim, profile=profile, guesses=(0.5,))
+    model = PushModel(clean, config, assets)
+    start = torch.tensor([list(assets.object_start[:2])], dtype=torch.float64)
+    mass = mass or model.params.object_mass
+    with torch.no_grad():
+        pose, unsupported = model.predict(
+            torch.tensor([friction], dtype=torch.float64),
+            torch.tensor([mass], dtype=torch.float64),
+            start,
+        )
+    if bool(unsupported[0]):
+        raise ValueError(
+            f"the push at friction {friction:g} leaves what the differentiable rollout simulates"
+            " (e.g. the cube slides off the table)"
+        )
+    pose = pose[0]
+    generator = torch.Generator().manual_seed(seed)
+    scale = torch.tensor([noise, noise, noise / config.yaw_length], dtype=torch.float64)
+    pose = pose + torch.randn(pose.shape, generator=generator, dtype=torch.float64) * scale
+    return PushObservation(times, pose, clean.command)
