@@ -1,0 +1,206 @@
+"""`aerialpush identify` measured: accuracy against noise, the 1-sigma coverage, the cold and warm
+start, and the gradient fit against a 0.02-spaced grid and a golden-section search.
+
+Every method minimises the same loss (`PushModel.evaluate`: the cube's trajectory error with the
+start translation fitted in closed form) on the same simulated pushes (`simulate_observation`,
+the documented `PushProfile`), float64, one Taichi and one torch thread. Costs are counted in
+rollouts of the batch (a backward pass counted as one forward), in simulated env-seconds and in
+wall time. Writes bench/results/identify.json and identify.md.
+
+    python bench/identify.py [--frictions 0.05 0.2 ...] [--noise-mm 0 1 5] [--trials 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from aerialpush.assets_io import load_assets
+from aerialpush.identify.fit import BATCH, IdentifyConfig, PushModel, identify, simulate_observation
+
+RESULTS = Path(__file__).resolve().parent / "results"
+GRID_SPACING = 0.02
+SEARCH_RANGE = (0.04, 0.9)  # the frictions at which the push stays on the table top
+
+
+def _cli_seconds(cache: Path) -> float:
+    """Wall time of one `aerialpush identify --simulate 0.3 --noise 0.001` process."""
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), OMP_NUM_THREADS="1")
+    command = [sys.executable, "-m", "aerialpush.cli", "identify", "--simulate", "0.3"]
+    began = time.perf_counter()
+    subprocess.run([*command, "--noise", "0.001"], check=True, env=env, capture_output=True)
+    return time.perf_counter() - began
+
+
+def grid_search(model: PushModel, mass: float) -> dict:
+    """The 0.02-spaced grid over SEARCH_RANGE, BATCH frictions per rollout (forward only)."""
+    began = time.perf_counter()
+    lo, hi = SEARCH_RANGE
+    grid = torch.arange(lo, hi + 1e-9, GRID_SPACING, dtype=torch.float64)
+    losses = []
+    with torch.no_grad():
+        for chunk in grid.split(BATCH):
+            loss, _p, _u = model.evaluate(chunk, torch.full_like(chunk, mass))
+            losses.append(loss)
+    loss = torch.cat(losses)
+    rollouts = math.ceil(len(grid) / BATCH)
+    return {
+        "friction": float(grid[int(torch.argmin(loss))]),
+        "rollouts": rollouts,
+        "env_seconds": len(grid) * model.substeps * model.dt,
+        "seconds": time.perf_counter() - began,
+    }
+
+
+def golden_section(model: PushModel, mass: float, tolerance: float = 1e-4) -> dict:
+    """Golden-section search on SEARCH_RANGE to a bracket of `tolerance` (one friction per
+    rollout: the search is sequential)."""
+    began = time.perf_counter()
+    ratio = (math.sqrt(5) - 1) / 2
+    a, b = SEARCH_RANGE
+    count = 0
+
+    def f(mu: float) -> float:
+        nonlocal count
+        count += 1
+        with torch.no_grad():
+            x = torch.tensor([mu], dtype=torch.float64)
+            return float(model.evaluate(x, torch.full_like(x, mass))[0][0])
+
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = f(c), f(d)
+    while b - a > tolerance:
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = f(d)
+    return {
+        "friction": (a + b) / 2,
+        "rollouts": count,
+        "env_seconds": count * model.substeps * model.dt,
+        "seconds": time.perf_counter() - began,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--frictions", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8]
+    )
+    parser.add_argument("--noise-mm", type=float, nargs="+", default=[0.0, 1.0, 5.0])
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--skip-cold", action="store_true", help="skip the cold-start process")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    out: dict = {
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor()}",
+        "config": {"guesses": IdentifyConfig().guesses, "batch": BATCH},
+    }
+    if not args.skip_cold:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _cli_seconds(Path(cache))
+            warm = _cli_seconds(Path(cache))
+        out["cli_seconds"] = {"cold_cache": cold, "warm_cache": warm}
+        print(f"cli: cold {cold:.1f} s, warm {warm:.1f} s", flush=True)
+    assets = load_assets()
+    config = IdentifyConfig()
+    simulate_observation(0.3)  # compile outside the timings
+    rows = []
+    for noise_mm in args.noise_mm:
+        for mu in args.frictions:
+            seen = simulate_observation(mu, noise=noise_mm / 1000, seed=1)
+            r = identify(seen, config, assets)
+            model = PushModel(seen, config, assets)
+            grid = grid_search(model, r.mass)
+            section = golden_section(model, r.mass)
+            row = {
+                "noise_mm": noise_mm,
+                "friction": mu,
+                "gradient": {
+                    "friction": r.friction,
+                    "sigma": r.friction_sigma,
+                    "rollouts": r.rollouts,
+                    "env_seconds": r.env_seconds,
+                    "seconds": r.seconds,
+                },
+                "grid": grid,
+                "golden_section": section,
+            }
+            rows.append(row)
+            print(
+                f"noise {noise_mm:g} mm, mu {mu:g}: gradient {r.friction:.4f} +- "
+                f"{r.friction_sigma:.4f} ({r.seconds:.1f} s), grid {grid['friction']:.2f} "
+                f"({grid['seconds']:.1f} s), golden {section['friction']:.4f} "
+                f"({section['seconds']:.1f} s)",
+                flush=True,
+            )
+    out["accuracy"] = rows
+    coverage = {}
+    for noise_mm in (1.0, 5.0):
+        hits, errors = 0, []
+        for k in range(args.trials):
+            seen = simulate_observation(0.3, noise=noise_mm / 1000, seed=100 + k)
+            r = identify(seen, config, assets)
+            hits += abs(r.friction - 0.3) <= r.friction_sigma
+            errors.append(r.friction - 0.3)
+        coverage[str(noise_mm)] = {
+            "trials": args.trials,
+            "coverage_1sigma": hits / args.trials,
+            "rms_error": math.sqrt(sum(e * e for e in errors) / len(errors)),
+        }
+        print(f"coverage at {noise_mm:g} mm: {hits}/{args.trials}", flush=True)
+    out["coverage_mu_0.3"] = coverage
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "identify.json").write_text(json.dumps(out, indent=1))
+    (RESULTS / "identify.md").write_text(_markdown(out))
+    print(f"wrote {RESULTS / 'identify.json'} and identify.md")
+
+
+def _markdown(out: dict) -> str:
+    lines = [
+        f"# identify, measured on {out['machine']}",
+        "",
+        "| noise (mm) | true mu | gradient fit (+- 1 sigma) | rollouts | s | grid 0.02 | rollouts"
+        " | s | golden section | rollouts | s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in out["accuracy"]:
+        g, grid, gs = row["gradient"], row["grid"], row["golden_section"]
+        lines.append(
+            f"| {row['noise_mm']:g} | {row['friction']:g} | {g['friction']:.4f} +- "
+            f"{g['sigma']:.4f} | {g['rollouts']} | {g['seconds']:.1f} | {grid['friction']:.2f} | "
+            f"{grid['rollouts']} | {grid['seconds']:.1f} | {gs['friction']:.4f} | "
+            f"{gs['rollouts']} | {gs['seconds']:.1f} |"
+        )
+    lines += ["", "Rollouts: of the batch of 9 envs for the gradient fit and the grid (9 frictions",
+              "per rollout), of one env for the golden section; a backward pass counts as one.", ""]
+    for noise, c in out["coverage_mu_0.3"].items():
+        lines.append(
+            f"- mu 0.3, {noise} mm noise, {c['trials']} trials: the 1-sigma interval covers the "
+            f"truth in {100 * c['coverage_1sigma']:.0f} % (rms error {c['rms_error']:.5f})"
+        )
+    if "cli_seconds" in out:
+        s = out["cli_seconds"]
+        lines.append(
+            f"- `aerialpush identify --simulate 0.3 --noise 0.001`, whole process: "
+            f"{s['cold_cache']:.0f} s with an empty kernel cache, {s['warm_cache']:.1f} s warm"
+        )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
