@@ -186,8 +186,12 @@ def _markdown(out: dict) -> str:
             f"{grid['rollouts']} | {grid['seconds']:.1f} | {gs['friction']:.4f} | "
             f"{gs['rollouts']} | {gs['seconds']:.1f} |"
         )
-    lines += ["", "Rollouts: of the batch of 9 envs for the gradient fit and the grid (9 frictions",
-              "per rollout), of one env for the golden section; a backward pass counts as one.", ""]
+    lines += [
+        "",
+        "Rollouts: of the batch of 9 envs for the gradient fit and the grid (9 frictions",
+        "per rollout), of one env for the golden section; a backward pass counts as one.",
+        "",
+    ]
     for noise, c in out["coverage_mu_0.3"].items():
         lines.append(
             f"- mu 0.3, {noise} mm noise, {c['trials']} trials: the 1-sigma interval covers the "
