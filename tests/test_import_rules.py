@@ -38,6 +38,8 @@ MODULE_LAYER = {
     "aerialpush.diff": "simulator",
     "aerialpush.diff.cube": "simulator",
     "aerialpush.diff.vehicle": "simulator",
+    "aerialpush.diff.push": "simulator",
+    "aerialpush.diff.segments": "simulator",
     "aerialpush.task": "task",
     "aerialpush.env": "task",
     "aerialpush.gym_vector": "task",
@@ -61,6 +63,11 @@ MODULE_LAYER = {
     "aerialpush.seed_runs": "run",
     "aerialpush.run_log": "run",
     "aerialpush.learning_curve": "run",
+    "aerialpush.identify": "run",  # friction identification: an application of aerialpush.diff
+    "aerialpush.identify.fit": "run",
+    "aerialpush.identify.observation": "run",
+    "aerialpush.identify.plot": "run",
+    "aerialpush.identify.profile": "run",
     "aerialpush.cluster": "run",
     "aerialpush.cli": "cli",
 }

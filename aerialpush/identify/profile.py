@@ -7,8 +7,6 @@ from dataclasses import dataclass
 
 import torch
 
-from aerialpush.kernels.params import WorldParams
-
 
 @dataclass(frozen=True)
 class PushProfile:
@@ -54,8 +52,9 @@ class PushProfile:
         count = round(self.duration / self.sample_interval) + 1
         return torch.arange(count, dtype=torch.float64) * self.sample_interval
 
-    def vehicle_start(self, params: WorldParams, cube_xy: torch.Tensor, start_z: float):
-        """[N, 13] the vehicle's state at t = 0 behind cubes at [N, 2] cube_xy (m, W)."""
+    def vehicle_start(self, params, cube_xy: torch.Tensor, start_z: float):
+        """[N, 13] the vehicle's state at t = 0 behind cubes at [N, 2] cube_xy (m, W); params:
+        the world's parameters (`Simulator.params`: arm_end, arm_radius, object_half)."""
         tip = params.arm_end[0] + params.arm_radius
         state = torch.zeros(cube_xy.shape[0], 13, dtype=cube_xy.dtype)
         state[:, 0] = cube_xy[:, 0] - params.object_half[0] - tip - self.gap
