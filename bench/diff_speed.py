@@ -1,11 +1,13 @@
-"""Cost of the differentiable cube rollout: forward, backward, and `Simulator.step` for comparison.
+"""Cost of the differentiable rollouts: forward, backward, and `Simulator.step` for comparison.
 
-1 s (200 substeps of 5 ms) of N cubes sliding under a push, float32; the backward pass runs
-Taichi's reverse-mode kernel of every substep. Warm (the first call compiles and is reported on
-its own). The field memory of the time-indexed state is reported (the process's peak RSS, too).
-Writes bench/results/diff_speed.json.
+1 s (200 substeps of 5 ms) of N envs, float32: `--rollout cube`, cubes sliding under an external
+push (`rollout_cube`), or `--rollout push`, the vehicle pushing the cube with its arm at 0.3 m/s
+from the identify push's start (`rollout_push`). The backward pass reruns each checkpointed
+segment forward, then Taichi's reverse-mode kernels. Warm (the first call compiles and is reported
+on its own). The field memory of the time-indexed state is reported (the process's peak RSS, too).
+Writes bench/results/diff_speed[_push].json.
 
-    python bench/diff_speed.py [--envs 256] [--substeps 200] [--repeats 5]
+    python bench/diff_speed.py [--rollout cube|push] [--envs 256] [--substeps 200] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from pathlib import Path
 import torch
 
 import aerialpush as ap
-from aerialpush.diff import rollout_cube
+from aerialpush.diff import rollout_cube, rollout_push
+from aerialpush.identify import PushProfile
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -32,7 +35,10 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=256)
     parser.add_argument("--substeps", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rollout", choices=["cube", "push"], default="cube")
     args = parser.parse_args()
+    if args.rollout == "push":
+        return measure_push(args)
     n, s = args.envs, args.substeps
     sim = ap.Simulator(n)
     start = sim.start_state()[1].repeat(n, 1)
@@ -60,10 +66,47 @@ def main() -> None:
         sim.step(s)
         sim.raw_state()
         steps.append(time.perf_counter() - t0)
-    fwd, bwd, step = (statistics.median(x) for x in (forward[1:], backward[1:], steps))
     # pos, vel, omega (3), quat (4) per substep and env, and their adjoints; f32
-    state_bytes = 2 * (s + 1) * n * 13 * 4
+    write(args, forward, backward, steps, 2 * (s + 1) * n * 13 * 4, "diff_speed.json")
+
+
+def measure_push(args) -> None:
+    n, s = args.envs, args.substeps
+    sim = ap.Simulator(n)
+    sim.set_friction(0.3)
+    cube = sim.raw_state()[:, 1].clone()
+    vehicle = PushProfile().vehicle_start(sim.params, cube[:, :2], sim.assets.vehicle_start[2])
+    sim.set_state(vehicle_pos=vehicle[:, :3])
+    start = sim.raw_state().clone()
+    thrust = sim.state().rotor_thrust.clone()
+    mu = torch.full((n,), 0.3, requires_grad=True)
+    command = torch.tensor([0.3, 0.0, 0.0, 0.0]).repeat(s, n, 1).requires_grad_(True)
+    forward, backward = [], []
+    for _ in range(args.repeats + 1):
+        t0 = time.perf_counter()
+        traj = rollout_push(start[:, 0], thrust, start[:, 1], command, mu)
+        t1 = time.perf_counter()
+        traj.object[-1, :, 0].sum().backward()
+        t2 = time.perf_counter()
+        forward.append(t1 - t0)
+        backward.append(t2 - t1)
+    sim.command_velocity(command[0, :, :3].detach(), yaw_rate=torch.zeros(n))
+    sim.step(1)
+    steps = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        sim.step(s)
+        sim.raw_state()
+        steps.append(time.perf_counter() - t0)
+    # two bodies' 13 values and 4 rotor thrusts per substep and env, and their adjoints; f32
+    write(args, forward, backward, steps, 2 * (s + 1) * n * 30 * 4, "diff_speed_push.json")
+
+
+def write(args, forward, backward, steps, state_bytes: int, name: str) -> None:
+    n, s = args.envs, args.substeps
+    fwd, bwd, step = (statistics.median(x) for x in (forward[1:], backward[1:], steps))
     result = {
+        "rollout": args.rollout,
         "envs": n,
         "substeps": s,
         "forward_s": fwd,
@@ -78,7 +121,7 @@ def main() -> None:
         "load_average": os.getloadavg(),
     }
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "diff_speed.json").write_text(json.dumps(result, indent=2) + "\n")
+    (RESULTS / name).write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
 
 

@@ -30,7 +30,7 @@ from aerialpush.identify.fit import BATCH, IdentifyConfig, PushModel, identify, 
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GRID_SPACING = 0.02
-SEARCH_RANGE = (0.04, 0.9)  # the frictions at which the push stays on the table top
+SEARCH_RANGE = (0.05, 0.9)  # the push stays on the table top (at mu 0.04 the cube slides off)
 
 
 def _cli_seconds(cache: Path) -> float:
@@ -107,7 +107,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     out: dict = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor()}",
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
         "config": {"guesses": IdentifyConfig().guesses, "batch": BATCH},
     }
     if not args.skip_cold:
@@ -164,6 +164,7 @@ def main() -> None:
         }
         print(f"coverage at {noise_mm:g} mm: {hits}/{args.trials}", flush=True)
     out["coverage_mu_0.3"] = coverage
+    out["load_average_at_end"] = os.getloadavg()
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "identify.json").write_text(json.dumps(out, indent=1))
     (RESULTS / "identify.md").write_text(_markdown(out))
@@ -171,8 +172,11 @@ def main() -> None:
 
 
 def _markdown(out: dict) -> str:
+    load = ", ".join(f"{x:.1f}" for x in out.get("load_average_at_end", []))
     lines = [
         f"# identify, measured on {out['machine']}",
+        "",
+        f"Load average at the end: {load} (wall times are those of this load).",
         "",
         "| noise (mm) | true mu | gradient fit (+- 1 sigma) | rollouts | s | grid 0.02 | rollouts"
         " | s | golden section | rollouts | s |",

@@ -65,8 +65,10 @@ class PushRollout:
         params: WorldParams,
         simulate_vehicle: bool = True,
         simulate_object: bool = True,
+        smoothing: float = 0.0,
     ):
         self.num_envs = num_envs
+        self.smoothing = float(smoothing)  # the contact laws' temperature (`_manifold_sweep`)
         self.segment = segment
         self.p = params
         self.simulate_vehicle = simulate_vehicle
@@ -387,7 +389,7 @@ class PushRollout:
                 v_o, w_o, _v, _w, lam_t = _manifold_sweep(
                     v_o, w_o, zero, zero, inv_mass_o, 0.0, inv_inertia_o, mat3(0.0),
                     pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
-                    self.p.solver,
+                    self.p.solver, ti.static(self.smoothing),
                 )  # fmt: skip
             if ti.static(self.simulate_vehicle):
                 count_a, points_a, depths_a, n_a = self._arm_geometry(
@@ -397,7 +399,7 @@ class PushRollout:
                     v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
                         v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
                         inv_inertia_v, inv_inertia_o, pos_v, pos_o, count_a, points_a, depths_a, n_a,
-                        self.p.mu_vehicle_object, lam_a, self.p.solver,
+                        self.p.mu_vehicle_object, lam_a, self.p.solver, ti.static(self.smoothing),
                     )  # fmt: skip
             self.s_v_vel[t, it + 1, i_b] = v_v
             self.s_v_omega[t, it + 1, i_b] = w_v
@@ -518,12 +520,17 @@ def _closest_t(a_l: vec3, ab: vec3, clamp: vec3, half: vec3, offset):
 @ti.func
 def _manifold_sweep(
     v_a, w_a, v_b, w_b, im_a, im_b, ii_a, ii_b, pos_a, pos_b,
-    count, points, depths, n, mu, lam, solver: ti.template(),
+    count, points, depths, n, mu, lam, solver: ti.template(), smoothing: ti.template(),
 ):  # fmt: skip
     """One sweep of ContactSet.solve over one manifold (normal n from body b to body a) with the
     bodies' velocities and the accumulated impulses `lam` (per point normal, then tangent 2,
     twist 1) as values: returns them updated. Body b is static when its inverse mass and inertia
-    are zero. The rows' masses and arms are those of ContactSet._prepare, from the same formulas."""
+    are zero. The rows' masses and arms are those of ContactSet._prepare, from the same formulas.
+
+    smoothing (a Python float, 0: the forward simulator's laws) is a temperature tau: the normal
+    clamp max(x, 0) becomes s softplus(x / s) with s = tau m_n g dt (the row's mass m_n against
+    1 g for one substep), and the Coulomb disc's projection lambda_t / max(r, 1) (r = |lambda_t| /
+    (mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1); the twist clamp stays hard."""
     num = ti.static(points.n)
     inv_mass_sum = im_a + im_b
     centre = vec3(0.0)
@@ -563,7 +570,11 @@ def _manifold_sweep(
                 solver.max_depenetration_speed,
             )
             v_n = n.dot(v_a - v_b) + rx_a.dot(w_a) - rx_b.dot(w_b)
-            lam_k = ti.max(out[k] + mass_n * (bias - v_n), 0.0)
+            raw = out[k] + mass_n * (bias - v_n)
+            lam_k = ti.max(raw, 0.0)
+            if ti.static(smoothing > 0.0):
+                scale = smoothing * mass_n * SMOOTHING_GRAVITY * solver.substep
+                lam_k += scale * ti.log(1.0 + ti.exp(-ti.abs(raw) / scale))
             d = lam_k - out[k]
             v_a = v_a + (d * im_a) * n
             w_a = w_a + d * ang_a
@@ -577,6 +588,8 @@ def _manifold_sweep(
     )
     lam_t = law.vec2(out[num], out[num + 1])
     lam_t_new = diff_topology.project_to_cone(lam_t - mass_t @ v_t, mu, total)
+    if ti.static(smoothing > 0.0):
+        lam_t_new = _soft_project_to_cone(lam_t - mass_t @ v_t, mu * total, smoothing)
     d_t = lam_t_new - lam_t
     v_a = v_a + (d_t[0] * im_a) * t1
     w_a = w_a + d_t[0] * ang1_a
@@ -596,6 +609,18 @@ def _manifold_sweep(
     out[num + 1] = lam_t_new[1]
     out[num + 2] = lam_twist_new
     return v_a, w_a, v_b, w_b, out
+
+
+SMOOTHING_GRAVITY = 9.81  # m/s^2, the normal smoothing's impulse unit (with the row mass and dt)
+
+
+@ti.func
+def _soft_project_to_cone(lambda_t, limit, tau: ti.template()):
+    """lambda_t / smoothmax(r, 1), r = |lambda_t| / limit, smoothmax(a, b) = max(a, b) +
+    tau log(1 + exp(-|a - b| / tau)): the disc projection with its corner at r = 1 rounded."""
+    r = diff_topology.safe_norm(lambda_t) / ti.max(limit, 1e-12)
+    soft = ti.max(r, 1.0) + tau * ti.log(1.0 + ti.exp(-ti.abs(r - 1.0) / tau))
+    return lambda_t / soft
 
 
 @ti.func

@@ -36,6 +36,7 @@ ARM_APPROACH = 160  # substeps of the approach (not checked): the arm ends up pu
 ARM_CHECKED = 40  # substeps checked: pushing throughout
 ARM_SPEED = 0.4  # m/s, the velocity set point along x
 ARM_MU = 0.3
+SMOOTHING = 0.05  # the contact laws' temperature of the smoothed arm push
 
 
 def _start(n: int, start: list[float]) -> torch.Tensor:
@@ -181,7 +182,7 @@ def _arm_push_start(sim: SimConfig, assets, params):
     return traj.vehicle[-1], traj.rotor_thrust[-1], traj.object[-1]
 
 
-def arm_push(sim: SimConfig, assets) -> dict:
+def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     """The vehicle pushing the object with its arm: the gradient of the object's final x + 0.3 y
     with respect to every substep's velocity command, the friction and the initial states, along
     random directions, against central differences (the directions batched as envs)."""
@@ -204,8 +205,9 @@ def arm_push(sim: SimConfig, assets) -> dict:
     for x in (command, mu, vehicle_state):
         x.requires_grad_(True)
     traj = rollout_push(
-        vehicle_state, thrust.expand(n, 4), cube.expand(n, 13), command, mu, sim=sim, assets=assets
-    )
+        vehicle_state, thrust.expand(n, 4), cube.expand(n, 13), command, mu, sim=sim,
+        assets=assets, smoothing=smoothing,
+    )  # fmt: skip
     objective = traj.object[-1, :, 0] + 0.3 * traj.object[-1, :, 1]
     objective[0].backward()
     fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]).detach() / (2 * EPS)
@@ -263,6 +265,9 @@ def main() -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--arm-push"]:
         arm_sim = SimConfig(precision="f64", cpu_threads=1)
-        print(json.dumps({"arm_push": arm_push(arm_sim, load_assets())}))
+        assets = load_assets()
+        out = {"arm_push": arm_push(arm_sim, assets)}
+        out["arm_push_smoothed"] = arm_push(arm_sim, assets, smoothing=SMOOTHING)
+        print(json.dumps(out))
     else:
         main()

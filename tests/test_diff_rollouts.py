@@ -180,6 +180,17 @@ def test_arm_push_gradients_against_finite_differences():
     assert push["grad_mu"] < 0  # more friction, a shorter push
 
 
+@pytest.mark.parametrize("smoothing", [-0.1, float("nan"), float("inf"), "0.1"])
+def test_push_rollout_rejects_a_bad_smoothing(smoothing):
+    from aerialpush.diff import rollout_push
+
+    state = torch.zeros(1, 13)
+    state[:, 3] = 1.0
+    command = torch.zeros(2, 1, 4)
+    with pytest.raises(ValueError, match="smoothing"):
+        rollout_push(state, torch.zeros(1, 4), state, command, torch.ones(1), smoothing=smoothing)
+
+
 def test_push_rollout_matches_the_simulator():
     """The arm pushing the cube (the documented identify push), float32: the differentiable
     rollout's forward pass against Simulator.step after 200 substeps, at two frictions."""

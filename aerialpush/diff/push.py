@@ -42,6 +42,7 @@ def push_rollout_kernels(
     assets: SceneAssets | None = None,
     simulate_vehicle: bool = True,
     simulate_object: bool = True,
+    smoothing: float = 0.0,
 ) -> kp.PushRollout:
     """The (cached) kernels and fields for `num_envs` envs and segments of `segment` substeps."""
     sim = sim or SimConfig()
@@ -88,6 +89,7 @@ def rollout_push(
     assets: SceneAssets | None = None,
     segment: int = DEFAULT_SEGMENT,
     on_unsupported: str = "raise",
+    smoothing: float = 0.0,
 ) -> PushTrajectory:
     """Simulate N envs of the vehicle, its arm and the object for S substeps, with gradients.
 
@@ -107,6 +109,11 @@ def rollout_push(
         on_unsupported: "raise" (a ValueError, see below) or "report" (the trajectory's
             `unsupported` counts say which envs met such a contact; their states and gradients
             are then those of a rollout that ignored it).
+        smoothing: a temperature tau >= 0 on the contact laws (0, the default: the forward
+            simulator's laws). Above 0 the normal impulse clamp becomes a softplus and the
+            Coulomb disc's projection a rounded one (`kernels.diff_push._manifold_sweep`): the
+            trajectory then differs from the simulator's, and its derivative has no jumps at
+            stick/slip and impulse onset.
 
     Returns:
         A `PushTrajectory` connected to autograd: `loss.backward()` gives the gradients with
@@ -117,6 +124,8 @@ def rollout_push(
     sim = sim or SimConfig()
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if not (isinstance(smoothing, int | float) and 0.0 <= smoothing < float("inf")):
+        raise ValueError(f"smoothing must be a finite number >= 0, got {smoothing!r}")
     if on_unsupported not in ("raise", "report"):
         raise ValueError(f"on_unsupported must be 'raise' or 'report', got {on_unsupported!r}")
     if isinstance(segment, bool) or not isinstance(segment, int) or segment < 1:
@@ -128,7 +137,7 @@ def rollout_push(
         raise ValueError("command must be a tensor of shape [S, N, 4] with S >= 1")
     s = command.shape[0]
     dtype = torch_dtype(sim.precision)
-    kernels = push_rollout_kernels(n, segment, sim, assets)
+    kernels = push_rollout_kernels(n, segment, sim, assets, smoothing=float(smoothing))
     if object_mass is None:
         object_mass = torch.full((n,), kernels.p.object_mass, dtype=dtype)
     if object_force is None:

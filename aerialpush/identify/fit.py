@@ -24,7 +24,7 @@ class IdentifyConfig:
 
     estimate_mass: bool = False  # fit the object's mass (kg) as well as the friction
     # starting friction of each batched fit (one env each): log-spaced over the pushable range
-    guesses: tuple[float, ...] = (0.04, 0.06, 0.09, 0.13, 0.19, 0.28, 0.41, 0.6, 0.88)
+    guesses: tuple[float, ...] = (0.05, 0.07, 0.1, 0.14, 0.2, 0.28, 0.4, 0.58, 0.85)
     mass_guess: float = 0.0  # kg, the starting mass; 0: the assets' mass
     iterations: int = 12  # quasi-Newton iterations, one rollout and its backward pass each
     max_step: float = 0.5  # the largest step in log friction (and log mass) per iteration

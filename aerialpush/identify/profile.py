@@ -15,7 +15,9 @@ class PushProfile:
     The vehicle starts level and at rest, its arm's tip `gap` behind the cube's -x face and `lift`
     above the task's start height, with the rotors at hover thrust. Its velocity set point (x_W,
     the yaw frame at yaw 0) ramps linearly from 0 to `push_speed` over `ramp`, holds until
-    `push_end`, then is -`retreat_speed` until `duration`; v_y, v_z and the yaw rate are 0.
+    `push_end`, then is -`retreat_speed` with a climb of `retreat_climb` until `duration` (the
+    vehicle sinks a few cm under the push's load; climbing keeps its feet off the table top while
+    it backs over the table's edge); otherwise v_y, v_z and the yaw rate are 0.
     """
 
     gap: float = 0.02  # m, arm tip to the cube's face at t = 0
@@ -24,6 +26,7 @@ class PushProfile:
     ramp: float = 0.5  # s, from 0 to push_speed
     push_end: float = 1.5  # s
     retreat_speed: float = 0.3  # m/s
+    retreat_climb: float = 0.2  # m/s, v_z while retreating
     duration: float = 2.5  # s
     sample_interval: float = 0.01  # s, between the observation's samples
 
@@ -43,9 +46,9 @@ class PushProfile:
             self.push_speed * torch.clamp(time / self.ramp, max=1.0),
             torch.full_like(time, -self.retreat_speed),
         )
-        return torch.stack(
-            [vx, torch.zeros_like(vx), torch.zeros_like(vx), torch.zeros_like(vx)], 1
-        )
+        zero = torch.zeros_like(vx)
+        vz = torch.where(time < self.push_end, zero, zero + self.retreat_climb)
+        return torch.stack([vx, zero, vz, zero], 1)
 
     def sample_times(self) -> torch.Tensor:
         """[T] s, 0 .. duration every sample_interval."""
