@@ -44,13 +44,16 @@ def push_rollout_kernels(
     simulate_object: bool = True,
     smoothing: float = 0.0,
 ) -> kp.PushRollout:
-    """The (cached) kernels and fields for `num_envs` envs and segments of `segment` substeps."""
+    """The (cached) kernels and fields for `num_envs` envs and segments of `segment` substeps
+    (`smoothing`: the contact laws' temperature, see `rollout_push`)."""
     sim = sim or SimConfig()
     init_taichi(sim.arch, sim.cpu_threads, sim.precision, sim.optimize_kernels)
     params = world_params(assets or load_assets(), sim)
-    key = (num_envs, segment, params, simulate_vehicle, simulate_object)
+    key = (num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing))
     if key not in _kernels:
-        _kernels[key] = kp.PushRollout(num_envs, segment, params, simulate_vehicle, simulate_object)
+        _kernels[key] = kp.PushRollout(
+            num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing)
+        )
     return _kernels[key]
 
 
