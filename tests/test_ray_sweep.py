@@ -4,8 +4,11 @@ middle of a cell is retried with the same results; bad addresses and a missing `
 one-line errors with exit code 2."""
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -68,6 +71,50 @@ def test_an_unreachable_address_is_a_one_line_error():
     result = runner.invoke(app, [*SWEEP, "--ray", f"127.0.0.1:{free_port()}"])
     assert result.exit_code == 2
     assert result.output.strip().count("\n") == 0 and "no Ray head node answers" in result.output
+
+
+def _cli_in_a_fresh_process(args: list[str], preamble: str = "") -> subprocess.CompletedProcess:
+    """`aerialpush ARGS` in its own process, with Ray's temporary directory (where `auto` looks
+    for the cluster last started on this machine) empty and RAY_ADDRESS unset. The directory is
+    short-named under /tmp: Ray's sockets live in it (a Unix socket path has at most 107 bytes)."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    ray_tmp = tempfile.mkdtemp(prefix="ray")
+    env.update(RAY_TMPDIR=ray_tmp, RAY_USAGE_STATS_ENABLED="0")
+    code = f"{preamble}from aerialpush.cli import app\napp({args!r})\n"
+    try:
+        return subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env
+        )
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+
+
+# `auto` also connects to any Ray instance it finds running on this machine (its GCS process),
+# such as the test session's own: the subprocess is made to find none
+NO_RUNNING_INSTANCE = (
+    "import functools\nimport ray._private.services as s\n"
+    "s.find_gcs_addresses = functools.lru_cache(maxsize=1)(lambda: [])\n"  # ray clears its cache
+)
+
+
+def test_auto_without_a_running_cluster_is_a_one_line_error(tmp_path):
+    args = [*SWEEP, "--out", str(tmp_path / "s"), "--ray", "auto"]
+    result = _cli_in_a_fresh_process(args, preamble=NO_RUNNING_INSTANCE)
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if not line.startswith("[Taichi]")]
+    assert len(lines) == 1 and lines[0].startswith("error: --ray auto:"), lines
+    assert "ray start --head" in lines[0]
+    assert not (tmp_path / "s").exists()
+
+
+def test_local_starts_a_private_instance_with_the_local_sweeps_results(tmp_path):
+    args = [*SWEEP, "--policy", "scripted"]
+    local = runner.invoke(app, [*args, "--out", str(tmp_path / "local")])
+    assert local.exit_code == 0, local.output
+    result = _cli_in_a_fresh_process([*args, "--out", str(tmp_path / "ray"), "--ray", "local"])
+    assert result.returncode == 0, result.stderr
+    for name in ("sweep.csv", "sweep.json"):
+        assert (tmp_path / "ray" / name).read_text() == (tmp_path / "local" / name).read_text()
 
 
 @pytest.mark.parametrize("address", ["nowhere", "host:port", ":80"])
