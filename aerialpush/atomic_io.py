@@ -3,6 +3,7 @@ rename, and an early check that an output path can be written."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -40,3 +41,18 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 def write_json_atomic(path: Path, payload: dict) -> None:
     write_atomic(path, json.dumps(payload, indent=2).encode())
+
+
+def figure_png(fig, dpi: int = 90) -> bytes:
+    """A matplotlib figure rendered to PNG bytes; the figure is closed."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def write_figure_png(path: Path, fig, dpi: int = 90) -> None:
+    """Render a matplotlib figure to PNG, close it and write the file atomically."""
+    write_atomic(Path(path), figure_png(fig, dpi))

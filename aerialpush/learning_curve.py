@@ -4,7 +4,6 @@ env steps and against wall-clock hours."""
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -12,7 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.atomic_io import write_figure_png  # noqa: E402
 from aerialpush.config import TASKS  # noqa: E402
 from aerialpush.run_log import read_metrics  # noqa: E402
 
@@ -73,7 +72,4 @@ def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
-    write_atomic(Path(out), buffer.getvalue())
+    write_figure_png(Path(out), fig)

@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.atomic_io import figure_png, write_atomic  # noqa: E402
 from aerialpush.evaluate import parse_frictions  # noqa: E402
 
 
@@ -92,7 +92,4 @@ def _figure_png(cells: list[dict], seconds: float) -> bytes:
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()
+    return figure_png(fig, dpi=100)

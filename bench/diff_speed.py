@@ -47,25 +47,13 @@ def main() -> None:
     force = torch.zeros(s, n, 3)
     force[:, :, 0] = 1.0
     force.requires_grad_(True)
-    forward, backward = [], []
-    for _ in range(args.repeats + 1):
-        t0 = time.perf_counter()
-        traj = rollout_cube(start, force, mu)
-        t1 = time.perf_counter()
-        traj[-1, :, 0].sum().backward()
-        t2 = time.perf_counter()
-        forward.append(t1 - t0)
-        backward.append(t2 - t1)
+    forward, backward = time_rollout(
+        lambda: rollout_cube(start, force, mu), lambda traj: traj[-1, :, 0].sum(), args.repeats
+    )
     sim.set_state(object_vel=torch.tensor([0.3, 0.0, 0.0]))
     sim.set_object_force(torch.tensor([1.0, 0.0, 0.0]))
     sim.set_friction(0.3)
-    sim.step(1)
-    steps = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        sim.step(s)
-        sim.raw_state()
-        steps.append(time.perf_counter() - t0)
+    steps = time_simulator(sim, s, args.repeats)
     # pos, vel, omega (3), quat (4) per substep and env, and their adjoints; f32
     write(args, forward, backward, steps, 2 * (s + 1) * n * 13 * 4, "diff_speed.json")
 
@@ -81,25 +69,42 @@ def measure_push(args) -> None:
     thrust = sim.state().rotor_thrust.clone()
     mu = torch.full((n,), 0.3, requires_grad=True)
     command = torch.tensor([0.3, 0.0, 0.0, 0.0]).repeat(s, n, 1).requires_grad_(True)
+    forward, backward = time_rollout(
+        lambda: rollout_push(start[:, 0], thrust, start[:, 1], command, mu),
+        lambda traj: traj.object[-1, :, 0].sum(),
+        args.repeats,
+    )
+    sim.command_velocity(command[0, :, :3].detach(), yaw_rate=torch.zeros(n))
+    steps = time_simulator(sim, s, args.repeats)
+    # two bodies' 13 values and 4 rotor thrusts per substep and env, and their adjoints; f32
+    write(args, forward, backward, steps, 2 * (s + 1) * n * 30 * 4, "diff_speed_push.json")
+
+
+def time_rollout(run, loss, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall seconds of `repeats + 1` forward passes `run()` and backward passes of `loss(traj)`
+    (the first of each includes compiling)."""
     forward, backward = [], []
-    for _ in range(args.repeats + 1):
+    for _ in range(repeats + 1):
         t0 = time.perf_counter()
-        traj = rollout_push(start[:, 0], thrust, start[:, 1], command, mu)
+        traj = run()
         t1 = time.perf_counter()
-        traj.object[-1, :, 0].sum().backward()
+        loss(traj).backward()
         t2 = time.perf_counter()
         forward.append(t1 - t0)
         backward.append(t2 - t1)
-    sim.command_velocity(command[0, :, :3].detach(), yaw_rate=torch.zeros(n))
+    return forward, backward
+
+
+def time_simulator(sim: ap.Simulator, substeps: int, repeats: int) -> list[float]:
+    """Wall seconds of `repeats` calls of `sim.step(substeps)` (after one warm-up substep)."""
     sim.step(1)
     steps = []
-    for _ in range(args.repeats):
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        sim.step(s)
+        sim.step(substeps)
         sim.raw_state()
         steps.append(time.perf_counter() - t0)
-    # two bodies' 13 values and 4 rotor thrusts per substep and env, and their adjoints; f32
-    write(args, forward, backward, steps, 2 * (s + 1) * n * 30 * 4, "diff_speed_push.json")
+    return steps
 
 
 def write(args, forward, backward, steps, state_bytes: int, name: str) -> None:

@@ -7,15 +7,16 @@ external force, the gyroscopic term (dynamics.py), the object-table manifold of 
 the sequential-impulse sweeps of `ContactSet.solve` (normal rows per point, friction per patch at
 the points' centroid inside the Coulomb disc, torsion about the normal) and semi-implicit Euler.
 
-Contact topology and geometry are split. `classify(t)` (not differentiated) runs the forward
-`collide.box_box` on the state of substep t and records which points it produced, in its order:
-the kind of face contact (0: a face of the object is the reference and the table top is clipped
-to it; 1: the table top is the reference and the object's incident face is unclipped), the
-reference face's normal in the object frame and, per point, the object corner it belongs to
-(signs times half extents). `substep(t)` recomputes every point and depth from the state with that
-topology held fixed (the same formulas as box_box for these cases), so positions and orientation
-receive gradients through the contact geometry. Cases outside these two (edge-edge, a clipped
-incident face at the table's edge, more than 4 points) are counted in `unsupported[i_b]`.
+Contact topology and geometry are split (diff_topology.ObjectTableTopology, shared with the push
+rollout). `classify(t)` (not differentiated) runs the forward `collide.box_box` on the state of
+substep t and records which points it produced, in its order: the kind of face contact (0: a
+face of the object is the reference and the table top is clipped to it; 1: the table top is the
+reference and the object's incident face is unclipped), the reference face's normal in the object
+frame and, per point, the object corner it belongs to (signs times half extents). `substep(t)`
+recomputes every point and depth from the state with that topology held fixed (the same formulas
+as box_box for these cases), so positions and orientation receive gradients through the contact
+geometry. Cases outside these two (edge-edge, a clipped incident face at the table's edge, more
+than 4 points) are counted in `unsupported[i_b]`.
 
 No global field is read after it is written in a differentiated kernel, no atomics, no `while`;
 the solver's impulses live in local variables, its sweeps and points are unrolled (`ti.static`).
@@ -23,61 +24,12 @@ the solver's impulses live in local variables, its sweeps and points are unrolle
 
 import taichi as ti
 
-from . import collide, scene
 from . import contact_laws as law
+from . import diff_topology, scene
 from .geometry import inv_inertia_world, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 
-MAX_POINTS = 4  # a box face on a face: at most 4 points in the supported kinds
-KIND_OBJECT_FACE = 0
-KIND_TABLE_FACE = 1
-MATCH_TOLERANCE = 1e-5  # m, recomputed vs box_box points and depths
-SAFE_NORM_SQ = 1e-30  # below this a norm's gradient is taken as zero (no 0/0)
-
-mat43 = ti.types.matrix(MAX_POINTS, 3, float)
-
-
-@ti.func
-def _safe_norm(v):
-    """|v|, with a zero (not NaN) gradient at v = 0; equal to v.norm() for |v|^2 >= 1e-30."""
-    return ti.sqrt(ti.max(v.dot(v), SAFE_NORM_SQ))
-
-
-@ti.func
-def _project_to_cone(lambda_t, mu, lambda_n):
-    """contact_laws.project_to_cone with a NaN-free gradient at lambda_t = 0 (same values)."""
-    limit = mu * lambda_n
-    norm = _safe_norm(lambda_t)
-    out = lambda_t
-    if norm > limit:
-        out = lambda_t * (limit / ti.max(norm, 1e-12))
-    return out
-
-
-@ti.func
-def _row(m: mat43, k: ti.template()):
-    return vec3(m[k, 0], m[k, 1], m[k, 2])
-
-
-@ti.func
-def face_point(kind, pos: vec3, rot, anchor: vec3, face_local: vec3, top):
-    """One point of an object-table face contact: (point in W, depth m, normal table -> object).
-
-    anchor: the object corner (object frame, m); face_local: the object's reference face normal
-    (object frame, towards the table; kind 0 only); top: the table top's height (m).
-    Kind 1: the corner, pushed half its depth up. Kind 0: the reference face's corner, with the
-    depth measured along the face normal to the table plane (as box_box's clipped vertices)."""
-    corner = pos + rot @ anchor
-    normal = vec3(0.0, 0.0, 1.0)
-    depth = top - corner[2]
-    point = corner + 0.5 * depth * normal
-    if kind == KIND_OBJECT_FACE:
-        n_ref = rot @ face_local
-        h = (top - corner[2]) / n_ref[2]
-        depth = -h
-        point = corner + 0.5 * h * n_ref
-        normal = -n_ref
-    return point, depth, normal
+MAX_POINTS = diff_topology.MAX_POINTS  # a box face on a face: at most 4 points
 
 
 @ti.data_oriented
@@ -88,7 +40,7 @@ class CubeRollout:
         pos, vel, omega [S + 1, N] vec3 (m, m/s, rad/s), quat [S + 1, N] vec4 (w, x, y, z);
         force [S, N] vec3 (N, at the object's centre), mu [N] object-table friction,
         mass [N] (kg; the inertia scales with it, uniform density). All need_grad.
-        num_points, kind [S, N], face [S, N] vec3, anchors [S, N, 4, 3]: contact topology.
+        topology: the contact topology per substep (diff_topology.ObjectTableTopology).
         unsupported [N]: substeps whose contact box_box produced outside the supported kinds.
     """
 
@@ -104,10 +56,7 @@ class CubeRollout:
         self.force = ti.Vector.field(3, float, shape=(s, n), needs_grad=True)
         self.mu = ti.field(float, shape=n, needs_grad=True)
         self.mass = ti.field(float, shape=n, needs_grad=True)
-        self.num_points = ti.field(ti.i32, shape=(s, n))
-        self.kind = ti.field(ti.i32, shape=(s, n))
-        self.face = ti.Vector.field(3, float, shape=(s, n))
-        self.anchors = ti.Matrix.field(MAX_POINTS, 3, float, shape=(s, n))
+        self.topology = diff_topology.ObjectTableTopology(s, n)
         self.unsupported = ti.field(ti.i32, shape=n)
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.table_top = 2.0 * params.table_half[2]
@@ -189,41 +138,11 @@ class CubeRollout:
             c_t = ti.Vector(self.table_centre)
             rot_t = ti.Matrix.identity(float, 3)
             half_t = ti.Vector(self.p.table_half)
-            self.num_points[t, i_b] = 0
-            self.kind[t, i_b] = KIND_TABLE_FACE
+            self.topology.clear(t, i_b)
             if scene.box_gap(pos, half, c_t, rot_t, half_t) < margin:
-                _separated, kind, axis_i, _j, axis, _sep = collide.separating_axis(
-                    pos, rot, half, c_t, rot_t, half_t, margin
-                )
-                count, points, _normal, depths = collide.box_box(
-                    pos, rot, half, c_t, rot_t, half_t, margin
-                )
-                ok = kind < 2 and count <= MAX_POINTS
-                face = vec3(0.0)
-                axis_local = rot.transpose() @ axis
-                for c in ti.static(range(3)):
-                    if c == axis_i:
-                        face[c] = 1.0 if axis_local[c] >= 0.0 else -1.0
-                anchors = ti.Matrix.zero(float, MAX_POINTS, 3)
-                for k in ti.static(range(MAX_POINTS)):
-                    if k < count and ok:
-                        p = vec3(points[k, 0], points[k, 1], points[k, 2])
-                        local = rot.transpose() @ (p - pos)
-                        anchor = vec3(0.0)
-                        for c in ti.static(range(3)):
-                            anchor[c] = half[c] if local[c] >= 0.0 else -half[c]
-                            anchors[k, c] = anchor[c]
-                        q, depth, _n = face_point(kind, pos, rot, anchor, face, self.table_top)
-                        if (q - p).norm() > MATCH_TOLERANCE or ti.abs(
-                            depth - depths[k]
-                        ) > MATCH_TOLERANCE:
-                            ok = False
-                if ok:
-                    self.num_points[t, i_b] = count
-                    self.kind[t, i_b] = kind
-                    self.face[t, i_b] = face
-                    self.anchors[t, i_b] = anchors
-                else:
+                if not self.topology.record(
+                    t, i_b, pos, rot, half, c_t, half_t, self.table_top, margin
+                ):
                     self.unsupported[i_b] += 1
 
     # ------------------------------------------------------------------ one substep
@@ -253,22 +172,11 @@ class CubeRollout:
         omega = rot @ omega_b
         inv_inertia = inv_inertia_world(rot, 1.0 / inertia)
         # contact geometry with the topology of classify(t)
-        count = self.num_points[t, i_b]
-        kind = self.kind[t, i_b]
-        face = self.face[t, i_b]
-        anchors = self.anchors[t, i_b]
-        points = ti.Matrix.zero(float, MAX_POINTS, 3)
-        depths = ti.Vector.zero(float, MAX_POINTS)
-        normal = vec3(0.0, 0.0, 1.0)
+        count, points, depths, normal = self.topology.geometry(t, i_b, pos, rot, self.table_top)
         centre = vec3(0.0)
         for k in ti.static(range(MAX_POINTS)):
             if k < count:
-                p, depth, n_k = face_point(kind, pos, rot, _row(anchors, k), face, self.table_top)
-                for c in ti.static(range(3)):
-                    points[k, c] = p[c]
-                depths[k] = depth
-                normal = n_k
-                centre += p
+                centre += diff_topology.row(points, k)
         if count > 0:
             vel, omega = self._solve(
                 vel, omega, pos, inv_mass, inv_inertia, mu, count, points, depths, normal, centre
@@ -286,7 +194,7 @@ class CubeRollout:
         spread = 0.0
         for k in ti.static(range(MAX_POINTS)):
             if k < count:
-                spread += _safe_norm(_row(points, k) - centre)
+                spread += diff_topology.safe_norm(diff_topology.row(points, k) - centre)
         twist_radius = (2.0 / 3.0) * spread / count
         zero = vec3(0.0)
         t1, t2 = law.tangent_basis(n)
@@ -303,7 +211,7 @@ class CubeRollout:
             total = 0.0
             for k in ti.static(range(MAX_POINTS)):
                 if k < count:
-                    rx, ang = law.angular_row(inv_inertia, _row(points, k) - pos, n)
+                    rx, ang = law.angular_row(inv_inertia, diff_topology.row(points, k) - pos, n)
                     mass_n = 1.0 / law.row_mass_inverse(inv_mass, rx, ang, zero, zero)
                     bias = law.normal_bias(
                         depths[k],
@@ -320,7 +228,7 @@ class CubeRollout:
                     lam_n[k] = lam
                     total += lam
             v_t = law.vec2(t1.dot(vel) + rx1.dot(omega), t2.dot(vel) + rx2.dot(omega))
-            lam_t_new = _project_to_cone(lam_t - mass_t @ v_t, mu, total)
+            lam_t_new = diff_topology.project_to_cone(lam_t - mass_t @ v_t, mu, total)
             d_t = lam_t_new - lam_t
             vel = vel + (d_t[0] * inv_mass) * t1 + (d_t[1] * inv_mass) * t2
             omega = omega + d_t[0] * ang1 + d_t[1] * ang2

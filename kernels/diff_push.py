@@ -27,8 +27,6 @@ Packed layouts (per env, float of the process's precision, W frame, SI units):
     params [PARAM_SIZE]: object-table friction mu, object mass (kg; the inertia scales with it).
 """
 
-import math
-
 import taichi as ti
 
 from . import collide, diff_topology, dynamics, scene
@@ -107,22 +105,12 @@ class PushRollout:
         self.arm_offset = ti.field(float, shape=(k, n))  # closest: t minus its closed form
         self.arm_interior = ti.field(ti.i32, shape=(k, n))  # closest: t inside (0, 1)
         self.unsupported = ti.field(ti.i32, shape=n)
-        self.motor_alpha = 1.0 - math.exp(-params.solver.substep / params.motor_time_constant)
+        self.motor_alpha = params.motor_alpha()
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.table_top = 2.0 * params.table_half[2]
-        s_room, top = params.room_half_size, params.ceiling
-        self.planes = (
-            (0.0, 0.0, 1.0, 0.0),
-            (1.0, 0.0, 0.0, -s_room),
-            (-1.0, 0.0, 0.0, -s_room),
-            (0.0, 1.0, 0.0, -s_room),
-            (0.0, -1.0, 0.0, -s_room),
-            (0.0, 0.0, -1.0, -top),
-        )
+        self.planes = params.room_planes()
         assert len(self.planes) == NUM_PLANES
-        self.capsules = ((params.arm_start, params.arm_end, params.arm_radius),) + tuple(
-            (f, f, params.foot_radius) for f in params.feet
-        )
+        self.capsules = params.vehicle_capsules()
 
     # ------------------------------------------------------------------ in and out
     def _layout(self):
@@ -536,12 +524,12 @@ def _manifold_sweep(
     centre = vec3(0.0)
     for k in ti.static(range(num)):
         if k < count:
-            centre += _point(points, k)
+            centre += diff_topology.row(points, k)
     centre /= count
     spread = 0.0
     for k in ti.static(range(num)):
         if k < count:
-            spread += diff_topology.safe_norm(_point(points, k) - centre)
+            spread += diff_topology.safe_norm(diff_topology.row(points, k) - centre)
     twist_radius = (2.0 / 3.0) * spread / count
     t1, t2 = law.tangent_basis(n)
     rx1_a, ang1_a = law.angular_row(ii_a, centre - pos_a, t1)
@@ -558,7 +546,7 @@ def _manifold_sweep(
     total = 0.0
     for k in ti.static(range(num)):
         if k < count:
-            p = _point(points, k)
+            p = diff_topology.row(points, k)
             rx_a, ang_a = law.angular_row(ii_a, p - pos_a, n)
             rx_b, ang_b = law.angular_row(ii_b, p - pos_b, n)
             mass_n = 1.0 / law.row_mass_inverse(inv_mass_sum, rx_a, ang_a, rx_b, ang_b)
@@ -621,8 +609,3 @@ def _soft_project_to_cone(lambda_t, limit, tau: ti.template()):
     r = diff_topology.safe_norm(lambda_t) / ti.max(limit, 1e-12)
     soft = ti.max(r, 1.0) + tau * ti.log(1.0 + ti.exp(-ti.abs(r - 1.0) / tau))
     return lambda_t / soft
-
-
-@ti.func
-def _point(points, k: ti.template()):
-    return vec3(points[k, 0], points[k, 1], points[k, 2])

@@ -66,7 +66,8 @@ def face_point(kind, pos: vec3, rot, anchor: vec3, face_local: vec3, top):
 
 
 @ti.func
-def _row(m, k: ti.template()):
+def row(m, k: ti.template()):
+    """Row k of a [4, 3] point matrix as a vec3."""
     return vec3(m[k, 0], m[k, 1], m[k, 2])
 
 
@@ -135,7 +136,7 @@ class ObjectTableTopology:
         normal = vec3(0.0, 0.0, 1.0)
         for k in ti.static(range(MAX_POINTS)):
             if k < count:
-                p, depth, n_k = face_point(kind, pos, rot, _row(anchors, k), face, top)
+                p, depth, n_k = face_point(kind, pos, rot, row(anchors, k), face, top)
                 for c in ti.static(range(3)):
                     points[k, c] = p[c]
                 depths[k] = depth

@@ -12,8 +12,6 @@ Where the Lee controller's horizontal force is exactly zero (hovering with no ve
 square root of its tilt limit has no derivative; the gradient there is not finite.
 """
 
-import math
-
 import taichi as ti
 
 from . import dynamics, scene
@@ -55,19 +53,11 @@ class VehicleRollout:
         self.command = ti.Vector.field(4, float, shape=(s, n), needs_grad=True)
         self.object_force = ti.Vector.field(3, float, shape=n)  # read by the shared laws: zero
         self.touching = ti.field(ti.i32, shape=n)
-        self.motor_alpha = 1.0 - math.exp(-params.solver.substep / params.motor_time_constant)
+        self.motor_alpha = params.motor_alpha()
         self.vehicle_radius = vehicle_radius
         self.vehicle_half_bound = vehicle_half_bound
         self.table_centre = (0.0, 0.0, params.table_half[2])
-        s_room, top = params.room_half_size, params.ceiling
-        self.planes = (
-            (0.0, 0.0, 1.0, 0.0),
-            (1.0, 0.0, 0.0, -s_room),
-            (-1.0, 0.0, 0.0, -s_room),
-            (0.0, 1.0, 0.0, -s_room),
-            (0.0, -1.0, 0.0, -s_room),
-            (0.0, 0.0, -1.0, -top),
-        )
+        self.planes = params.room_planes()
         assert len(self.planes) == NUM_PLANES
 
     # ------------------------------------------------------------------ in and out

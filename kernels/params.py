@@ -88,3 +88,26 @@ class WorldParams:
     mu_object_static: float
     # time step and contact solver
     solver: SolverParams
+
+    def room_planes(self) -> tuple[tuple[float, float, float, float], ...]:
+        """The room's NUM_PLANES planes (nx, ny, nz, d), n.x + d >= 0 inside: floor, the walls
+        at x = +-s and y = +-s, the ceiling."""
+        s, top = self.room_half_size, self.ceiling
+        return (
+            (0.0, 0.0, 1.0, 0.0),
+            (1.0, 0.0, 0.0, -s),
+            (-1.0, 0.0, 0.0, -s),
+            (0.0, 1.0, 0.0, -s),
+            (0.0, -1.0, 0.0, -s),
+            (0.0, 0.0, -1.0, -top),
+        )
+
+    def vehicle_capsules(self) -> tuple[tuple[tuple[float, ...], tuple[float, ...], float], ...]:
+        """The vehicle's capsules (end a in B m, end b in B m, radius m): the arm, then the feet
+        (spheres: a = b)."""
+        arm = ((self.arm_start, self.arm_end, self.arm_radius),)
+        return arm + tuple((f, f, self.foot_radius) for f in self.feet)
+
+    def motor_alpha(self) -> float:
+        """The rotors' first-order lag per substep: 1 - exp(-dt / tau)."""
+        return 1.0 - math.exp(-self.solver.substep / self.motor_time_constant)

@@ -56,13 +56,10 @@ class World:
         self.camera_rot = ti.Matrix.field(3, 3, float, shape=n)
         self.object_camera_origin = ti.Vector.field(3, float, shape=n)  # in the object's frame
         self.object_from_camera = ti.Matrix.field(3, 3, float, shape=n)  # camera to object frame
-        ends = [(params.arm_start, params.arm_end, params.arm_radius)]
-        ends += [(f, f, params.foot_radius) for f in params.feet]
+        ends = params.vehicle_capsules()
         for k, (a, b, r) in enumerate(ends):
             self.capsule_a[k], self.capsule_b[k], self.capsule_r[k] = a, b, r
-        s, top = params.room_half_size, params.ceiling
-        room = [(0, 0, 1, 0), (1, 0, 0, -s), (-1, 0, 0, -s), (0, 1, 0, -s), (0, -1, 0, -s)]
-        for k, plane in enumerate([*room, (0, 0, -1, -top)]):
+        for k, plane in enumerate(params.room_planes()):
             self.planes[k] = plane
         corners = [
             (sx * params.cage_half[0], sy * params.cage_half[1], sz * params.cage_half[2])
@@ -76,7 +73,7 @@ class World:
             reach
         )  # m, bounding sphere of all vehicle shapes about B's origin
         self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
-        self.motor_alpha = 1.0 - math.exp(-params.solver.substep / params.motor_time_constant)
+        self.motor_alpha = params.motor_alpha()
 
     # ------------------------------------------------------------------ state in and out
     @ti.kernel

@@ -113,3 +113,17 @@ def test_cli_an_unidentifiable_file_exits_2(tmp_path):
     result = CliRunner().invoke(app, ["identify", str(path)])
     assert result.exit_code == 2
     assert "unidentifiable" in result.output
+
+
+def test_the_fit_plot_is_a_png_of_the_observed_and_fitted_cube(tmp_path):
+    from types import SimpleNamespace
+
+    from aerialpush.identify.plot import plot_fit
+
+    observation = _observation()
+    fitted = observation.cube + 1e-3
+    result = SimpleNamespace(friction=0.31, friction_sigma=0.004, fitted=fitted, rms_error=1e-3)
+    out = tmp_path / "fit.png"
+    plot_fit(observation, result, out, truth=0.3)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*.tmp"))  # written atomically, no temporary left

@@ -38,7 +38,7 @@ smooth and the gradient is exact (it matches central finite differences; tests/t
   equality, like the friction projection.
 
 Smoothing (off by default, not yet implemented): the place for it is the friction projection
-(`kernels/diff_cube._project_to_cone`) and the normal clamp in `CubeRollout._solve`, where a
+(`kernels/diff_topology.project_to_cone`) and the normal clamp in `CubeRollout._solve`, where a
 temperature would replace the hard projection by a soft one (e.g. lambda_t * limit /
 softmax_T(|lambda_t|, limit)) and max(., 0) by a softplus; at temperature 0 they are the forward
 laws, so the simulator's physics is unchanged unless smoothing is asked for.

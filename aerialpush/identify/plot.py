@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -10,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from aerialpush.atomic_io import write_atomic  # noqa: E402
+from aerialpush.atomic_io import write_figure_png  # noqa: E402
 from aerialpush.identify.fit import IdentifyResult  # noqa: E402
 from aerialpush.identify.observation import PushObservation  # noqa: E402
 
@@ -40,7 +39,4 @@ def plot_fit(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
-    write_atomic(Path(out), buffer.getvalue())
+    write_figure_png(Path(out), fig)
