@@ -169,6 +169,7 @@ PPO_BLOCKS: dict[str, tuple[str, ...]] = {
         "env.num_envs=1024",
         "env.depth=false",
         "algo=ppo",  # after env.depth=false: a PPO config with depth is rejected
+        "ppo.bootstrap_terminations=true",  # as the DreamerV3 block's terminations
         "prefill_steps=0",
         "steps=1000000000",  # bounded by the preset's hours
         "eval_every=2000000",

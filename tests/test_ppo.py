@@ -136,6 +136,22 @@ def test_rollout_rows_follow_next_step_autoreset():
     assert learner.last_metrics["ppo/minibatch_steps"] == 5 * 4
 
 
+@pytest.mark.parametrize("bootstrap", [False, True])
+def test_terminations_are_terminal_unless_bootstrapped(bootstrap):
+    env = PointMass(1, seed=0)
+    config = PPOConfig(rollout_steps=4, hidden=(8,), bootstrap_terminations=bootstrap)
+    learner = PPO(env.obs_space, env.action_dim, 1, config)
+    obs = env.reset()
+    for step in range(4):
+        obs = env.step(learner.observe(obs))
+        if step == 1:  # the env ends this episode by a termination
+            obs = {**obs, "is_last": torch.tensor([True]), "is_terminal": torch.tensor([True])}
+    rows = learner.rollout
+    # row 1's action led to the terminal observation (row 2)
+    assert rows.terminations[:3, 0].tolist() == [False, not bootstrap, False]
+    assert rows.truncations[:3, 0].tolist() == [False, bootstrap, False]
+
+
 def test_actions_are_bounded_and_deterministic_when_greedy():
     env = PointMass(64, seed=0)
     learner = PPO(env.obs_space, env.action_dim, 64, PPOConfig(init_log_std=1.0, hidden=(8,)))

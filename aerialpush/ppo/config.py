@@ -28,6 +28,9 @@ class PPOConfig:
     obs_clip: float = 10.0  # in standard deviations
     scale_rewards: bool = True  # divide rewards by the running std of the discounted return
     target_kl: float = 0.0  # stop an update's epochs once the approximate KL exceeds it; 0 = off
+    # treat the env's terminations as time limits (bootstrap from the last observation's value):
+    # with every navigation reward negative, a true terminal makes crashing the best return
+    bootstrap_terminations: bool = False
 
     def __post_init__(self):
         for name in ("rollout_steps", "epochs", "minibatches"):

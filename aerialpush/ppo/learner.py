@@ -80,6 +80,8 @@ class PPO:
         is_first = obs["is_first"].to(self.device).bool()
         is_last = obs["is_last"].to(self.device).bool()
         is_terminal = obs["is_terminal"].to(self.device).bool()
+        if cfg.bootstrap_terminations:
+            is_terminal = torch.zeros_like(is_terminal)
         if cfg.normalise_obs:
             self.obs_norm.update(obs[INPUT_KEY])
         reward = obs["reward"].to(self.device).float()
