@@ -5,6 +5,8 @@ when enabled, the 64x64 depth render) for N in 64..4096, and the same scene in M
 module, same substep, 2 threads). Writes bench/results/throughput.json and .md.
 
     python bench/throughput.py [--envs 64 256 1024 4096] [--seconds 3]
+    python bench/throughput.py --arch cuda --envs 4096 16384 65536 --no-mujoco
+        # the CUDA backend: writes bench/results/throughput_cuda.{json,md}
 """
 
 from __future__ import annotations
@@ -28,14 +30,16 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def measure_env(num_envs: int, depth: bool, seconds: float, sim: ap.SimConfig) -> dict:
     env = ap.PushEnv(ap.EnvConfig(num_envs=num_envs, depth=depth, depth_size=64, seed=0, sim=sim))
-    g = torch.Generator().manual_seed(0)
+    g = torch.Generator(device=env.device).manual_seed(0)
     env.reset()
     for _ in range(3):  # compile and warm up
-        env.step(torch.rand(num_envs, 4, generator=g) * 2 - 1)
+        env.step(torch.rand(num_envs, 4, generator=g, device=env.device) * 2 - 1)
+    _synchronise(env.device)
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        env.step(torch.rand(num_envs, 4, generator=g) * 2 - 1)
+        env.step(torch.rand(num_envs, 4, generator=g, device=env.device) * 2 - 1)
         steps += 1
+    _synchronise(env.device)
     wall = time.perf_counter() - start
     env_steps_per_s = num_envs * steps / wall
     return {
@@ -47,15 +51,25 @@ def measure_env(num_envs: int, depth: bool, seconds: float, sim: ap.SimConfig) -
     }
 
 
+def _synchronise(device) -> None:
+    """Wait for queued GPU work (Taichi's and torch's) before reading the clock."""
+    if torch.device(device).type == "cuda":
+        import taichi as ti
+
+        ti.sync()
+        torch.cuda.synchronize()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, nargs="+", default=[64, 256, 1024, 4096])
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-mujoco", action="store_true")
+    parser.add_argument("--arch", choices=["cpu", "cuda"], default="cpu", help="Taichi backend")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    sim = ap.SimConfig(cpu_threads=args.threads)
+    sim = ap.SimConfig(cpu_threads=args.threads, arch=args.arch)
     rows = []
     for depth in (False, True):
         for n in args.envs:
@@ -77,6 +91,8 @@ def main() -> None:
             "cpu_count": os.cpu_count(),
             "threads": args.threads,
             "torch": torch.__version__,
+            "arch": args.arch,
+            "gpu": torch.cuda.get_device_name() if args.arch == "cuda" else None,
         },
         "substep_s": sim.substep,
         "aerialpush": rows,
@@ -88,9 +104,11 @@ def main() -> None:
         ratio[peer["num_envs"]] = ours["sim_seconds_per_wall_s"] / peer["sim_seconds_per_wall_s"]
     result["ratio_to_mujoco_state_only"] = ratio
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "throughput.json").write_text(json.dumps(result, indent=2))
+    stem = "throughput" if args.arch == "cpu" else f"throughput_{args.arch}"
+    (RESULTS / f"{stem}.json").write_text(json.dumps(result, indent=2))
+    device = result["machine"]["gpu"] or platform.processor() or platform.machine()
     lines = [
-        f"Substep {sim.substep * 1000:g} ms, {args.threads} threads, {platform.processor() or platform.machine()}",
+        f"Substep {sim.substep * 1000:g} ms, {args.arch}, {args.threads} CPU threads, {device}",
         "",
         "| envs | env-steps/s (state) | env-steps/s (64x64 depth) | MuJoCo env-steps/s | ratio |",
         "|---:|---:|---:|---:|---:|",
@@ -104,7 +122,7 @@ def main() -> None:
         lines.append(
             f"| {n} | {state['env_steps_per_s']:,.0f} | {depth['env_steps_per_s']:,.0f} | {mj} | {rt} |"
         )
-    (RESULTS / "throughput.md").write_text("\n".join(lines) + "\n")
+    (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

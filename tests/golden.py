@@ -5,6 +5,7 @@ depend on the machine's core count):
 
     python tests/golden.py OUT.pt            # compute and save
     python tests/golden.py --write           # write tests/golden/golden-<this machine>.pt
+    python tests/golden.py --arch cuda OUT.pt  # the same on the CUDA backend (tests/test_gpu.py)
 
 Floating point results depend on the CPU: Taichi compiles for the host's instruction set and torch
 dispatches its kernels by it (an AVX2 and an AVX-512 machine round differently, and 200 steps of
@@ -56,7 +57,7 @@ def golden_path(signature: str | None = None) -> Path:
     return GOLDEN_DIR / f"golden-{signature or machine_signature()}.pt"
 
 
-def env_goldens() -> dict[str, torch.Tensor]:
+def env_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
     """States after 200 env steps of the scripted pusher with fixed action noise (both tasks,
     four frictions: the cube is pushed, so friction matters), the rewards along the way, and
     depth images from the vehicle camera and from a posed camera."""
@@ -73,7 +74,7 @@ def env_goldens() -> dict[str, torch.Tensor]:
             depth_size=32,
             seed=5,
             eval_mode=True,
-            sim=ap.SimConfig(cpu_threads=1),
+            sim=ap.SimConfig(cpu_threads=1, arch=arch),
         )
         env = ap.PushEnv(cfg)
         g = torch.Generator().manual_seed(11)
@@ -81,7 +82,7 @@ def env_goldens() -> dict[str, torch.Tensor]:
         policy = ScriptedPolicy(env)
         rewards, depths = [], []
         for t in range(ENV_STEPS):
-            noise = 0.2 * torch.randn(env.num_envs, 4, generator=g)
+            noise = (0.2 * torch.randn(env.num_envs, 4, generator=g)).to(env.device)
             obs = env.step((policy.act(obs) + noise).clamp(-1.0, 1.0))
             rewards.append(obs["reward"].clone())
             if t % 50 == 49:
@@ -94,11 +95,11 @@ def env_goldens() -> dict[str, torch.Tensor]:
         out[f"{task}/depth"] = torch.stack(depths)
         pose = torch.tensor([-1.5, -1.0, 1.6, 0.95, -0.05, 0.12, 0.28])
         pose[3:] /= pose[3:].norm()
-        out[f"{task}/depth_posed"] = env.sim.render_depth(48, camera_pose=pose).clone()
-    return out
+        out[f"{task}/depth_posed"] = env.sim.render_depth(48, camera_pose=pose.to(env.device))
+    return {key: value.cpu().clone() for key, value in out.items()}
 
 
-def train_goldens() -> dict[str, torch.Tensor]:
+def train_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
     """Per-update losses of the debug preset (seed 0): prefill, then TRAIN_UPDATES updates."""
     import dataclasses
 
@@ -107,12 +108,15 @@ def train_goldens() -> dict[str, torch.Tensor]:
     from aerialpush.training_run import build_run
 
     config = preset("debug")
-    config = dataclasses.replace(config, env=config.env.replace(sim=SimConfig(cpu_threads=1)))
+    sim = SimConfig(cpu_threads=1, arch=arch)
+    config = dataclasses.replace(config, env=config.env.replace(sim=sim), device=arch)
     run = build_run(config)
     env, agent, trainer, generator = run.env, run.agent, run.trainer, run.generator
     trainer.prefill(
         config.prefill_steps,
-        lambda obs: torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1,
+        lambda obs: (torch.rand(env.num_envs, env.action_dim, generator=generator) * 2 - 1).to(
+            env.device
+        ),
     )
     keys = ("wm/loss", "wm/kl", "wm/reward", "wm/vector", "ac/return", "ac/value")
     rows = []
@@ -126,27 +130,30 @@ def train_goldens() -> dict[str, torch.Tensor]:
     return {
         "train/losses": torch.tensor(rows[:TRAIN_UPDATES], dtype=torch.float64),
         "train/first_losses": torch.tensor(rows[0], dtype=torch.float64),
-        "train/actions": agent.act(trainer.obs, explore=False).clone(),
+        "train/actions": agent.act(trainer.obs, explore=False).cpu().clone(),
     }
 
 
-def compute() -> dict[str, torch.Tensor]:
+def compute(arch: str = "cpu") -> dict[str, torch.Tensor]:
     import aerialpush as ap
 
     torch.set_num_threads(1)
-    ap.Simulator(1, ap.SimConfig(cpu_threads=1))  # one Taichi thread for the whole process
-    return {**env_goldens(), **train_goldens()}
+    ap.Simulator(1, ap.SimConfig(cpu_threads=1, arch=arch))  # one Taichi runtime for the process
+    return {**env_goldens(arch), **train_goldens(arch)}
 
 
 def main(argv: list[str]) -> None:
-    if argv == ["--write"]:
+    arch = "cpu"
+    if argv[:1] == ["--arch"] and len(argv) >= 2:
+        arch, argv = argv[1], argv[2:]
+    if argv == ["--write"] and arch == "cpu":
         target = golden_path()
         target.parent.mkdir(exist_ok=True)
     elif len(argv) == 1:
         target = Path(argv[0])
     else:
-        raise SystemExit("usage: python tests/golden.py OUT.pt | --write")
-    torch.save(compute(), target)
+        raise SystemExit("usage: python tests/golden.py [--arch cpu|cuda] OUT.pt | --write")
+    torch.save(compute(arch), target)
 
 
 if __name__ == "__main__":
