@@ -178,6 +178,7 @@ PPO_BLOCKS: dict[str, tuple[str, ...]] = {
         "env.num_envs=4096",
         "env.depth=false",
         "algo=ppo",
+        "ppo.bootstrap_terminations=true",
         "prefill_steps=0",
         "steps=1000000000",
         "hours=2.0",
