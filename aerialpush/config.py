@@ -86,6 +86,11 @@ class EnvConfig:
     max_distance: float = 5.0  # m, vehicle to table centre
     train_friction_low: tuple[float, float] = (0.05, 0.3)
     train_friction_high: tuple[float, float] = (0.55, 0.8)
+    # rad; > 0: each episode the vehicle starts on the circle about the cube's start, at its usual
+    # distance (0.65 m) and height, facing the cube, at a bearing drawn uniformly within +-spread
+    # of the usual one (behind the cube, on -x), from the env's own stream. 0: the fixed start.
+    # A training-env option (evaluation builds its envs with the fixed start).
+    start_bearing_spread: float = 0.0
     reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
@@ -117,6 +122,11 @@ class EnvConfig:
                     f"env_ids must be {self.num_envs} whole numbers >= 0, got {self.env_ids!r}"
                 )
             object.__setattr__(self, "env_ids", ids)
+        spread = self.start_bearing_spread
+        if isinstance(spread, bool) or not (
+            isinstance(spread, (int, float)) and 0.0 <= spread <= math.pi
+        ):
+            raise ValueError(f"start_bearing_spread must be in [0, pi] rad, got {spread!r}")
         if not (math.isfinite(self.episode_seconds) and self.episode_seconds >= self.control_dt):
             raise ValueError(
                 f"seconds must be at least one step ({self.control_dt:g} s), got {self.episode_seconds}"

@@ -12,6 +12,8 @@ returns `is_first` with reward 0.
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from aerialpush import task
@@ -68,6 +70,7 @@ class PushEnv:
             self.random_streams("goals", device="cpu"),
         )
         self._table_centre = torch.tensor([0.0, 0.0, assets.table_top_z], device=self.device)
+        self._start_streams = self.random_streams("start", device="cpu")
         n, dev = cfg.num_envs, self.device
         self.goal_xy = torch.zeros(n, 2, device=dev)
         self.prev_object_xy = torch.zeros(n, 2, device=dev)
@@ -107,9 +110,10 @@ class PushEnv:
 
     # ------------------------------------------------------------------ API
     def seed(self, seed: int) -> None:
-        """Restart the random-goal streams from `seed` in place of the config's (the next resets
-        draw from them)."""
+        """Restart the random-goal (and start-bearing) streams from `seed` in place of the
+        config's (the next resets draw from them)."""
         self._goals.streams = self.random_streams("goals", int(seed), device="cpu")
+        self._start_streams = self.random_streams("start", int(seed), device="cpu")
 
     def random_streams(
         self, purpose: str, seed: int | None = None, device: torch.device | str | None = None
@@ -184,6 +188,8 @@ class PushEnv:
         if not mask.any():
             return
         self.sim.reset(mask)
+        if self.config.start_bearing_spread > 0:
+            self._spread_vehicle_start(mask)
         start_xy = self.sim.start_bodies().object.pos[:2].float().expand(int(mask.sum()), 2)
         self.goal_xy[mask] = self._goals.first(start_xy, mask).to(self.goal_xy.dtype)
         self.prev_object_xy[mask] = start_xy
@@ -194,6 +200,24 @@ class PushEnv:
             self.off_table_steps,
         ):
             counter[mask] = 0
+
+    def _spread_vehicle_start(self, mask: torch.Tensor) -> None:
+        """Move the masked envs' vehicles (just reset) to a start bearing about the cube's start
+        (EnvConfig.start_bearing_spread), facing the cube."""
+        start = self.sim.start_bodies()
+        offset = (start.vehicle.pos[:2] - start.object.pos[:2]).float()
+        radius, usual = float(offset.norm()), math.atan2(float(offset[1]), float(offset[0]))
+        u = self._start_streams.uniform((1,), mask.cpu())[:, 0].to(self.device)
+        bearing = usual + (2.0 * u - 1.0) * self.config.start_bearing_spread
+        n = self.num_envs
+        pos = start.vehicle.pos.expand(n, 3).clone()
+        quat = start.vehicle.quat.expand(n, 4).clone()
+        pos[mask, 0] = start.object.pos[0] + radius * torch.cos(bearing).to(pos.dtype)
+        pos[mask, 1] = start.object.pos[1] + radius * torch.sin(bearing).to(pos.dtype)
+        yaw = (bearing - usual).to(quat.dtype)  # the usual start faces the cube at yaw 0
+        quat[mask] = 0.0
+        quat[mask, 0], quat[mask, 3] = torch.cos(0.5 * yaw), torch.sin(0.5 * yaw)
+        self.sim.set_state(mask, vehicle_pos=pos, vehicle_quat=quat)
 
     def _termination_cause(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
         """[N] int64: the index in task.END_CAUSES of the termination that holds, 0 if none
