@@ -38,13 +38,13 @@ def _root() -> None:
     """aerialpush: a caged quadrotor with an arm pushes a cube to goals on a table."""
 
 
-def _policy_source(policy: str | None, checkpoint: Path | None, seed: int):
+def _policy_source(policy: str | None, checkpoint: Path | None, seed: int, sample: bool = False):
     """A built-in policy or a checkpoint (not both); ValueError naming a bad one."""
     from aerialpush.policies import policy_source
 
     if policy is not None and checkpoint is not None:
         raise ValueError("give either --policy or --checkpoint, not both")
-    return policy_source(policy, checkpoint, seed)
+    return policy_source(policy, checkpoint, seed, sample=sample)
 
 
 def _parse_prefill(text: str) -> tuple[str, int]:
@@ -204,6 +204,12 @@ def eval_command(
     seed: int = typer.Option(EVAL_SEED, help="evaluation seed (distinct from training seeds)"),
     out: Path = typer.Option(None, help="write the results as JSON to this file"),
     select: str = typer.Option("latest", help=SELECT_HELP),
+    sample: bool = typer.Option(
+        False,
+        "--sample",
+        help="a checkpoint's agent samples its actions (each env's own stream) instead of acting "
+        "greedily (the protocol)",
+    ),
 ) -> None:
     """Goals completed per episode, per task and friction (docs/spec.md section 9); prints a table, writes JSON."""
     from rich.console import Console
@@ -218,7 +224,7 @@ def eval_command(
             checkpoint = resolve_checkpoint(checkpoint, select, typer.echo)
         elif select != "latest":
             raise ValueError("--select needs --checkpoint")
-        source = _policy_source(policy, checkpoint, seed)
+        source = _policy_source(policy, checkpoint, seed, sample)
         config = EvalConfig(
             policy=source.label,
             tasks=tuple(task) if task else TASKS,

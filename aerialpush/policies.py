@@ -105,19 +105,28 @@ class PolicySource:
 
 
 def policy_source(
-    policy: str | None, checkpoint: Path | None, seed: int | None = None, device: str = "cpu"
+    policy: str | None,
+    checkpoint: Path | None,
+    seed: int | None = None,
+    device: str = "cpu",
+    sample: bool = False,
 ) -> PolicySource:
     """A built-in policy by name or a trained agent from a checkpoint file (or run directory);
     ValueError (CheckpointError for a bad file) naming the problem. `seed` keys the policy's
-    per-env random streams (None: the env's seed)."""
+    per-env random streams (None: the env's seed). `sample`: the agent samples its actions
+    (from those streams) instead of acting greedily; only for a checkpoint."""
     if checkpoint is not None:
         from aerialpush.checkpoint import load_agent
 
         agent, config = load_agent(checkpoint, device)
         return PolicySource(
-            label=str(checkpoint),
-            make=lambda env: AgentPolicy(agent, env, seed=seed),
+            label=f"{checkpoint} (sampled)" if sample else str(checkpoint),
+            make=lambda env: AgentPolicy(agent, env, explore=sample, seed=seed),
             depth_size=config.env.depth_size if config.env.depth else 0,
+        )
+    if sample:
+        raise ValueError(
+            "--sample applies to a trained agent (--checkpoint), not a built-in policy"
         )
     name = policy or "scripted"
     check_policy(name)

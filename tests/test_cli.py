@@ -66,6 +66,7 @@ def test_eval_scripted_completes_goals(tmp_path):
         (["--envs", "0"], "envs must be >= 1"),
         (["--seconds", "0"], "seconds must be at least one step"),
         (["--out", "/nonexistent-dir/x.json"], "does not exist"),
+        (["--policy", "scripted", "--sample"], "--sample applies to a trained agent"),
     ],
 )
 def test_eval_rejects_bad_input_in_one_line(args, message):

@@ -73,6 +73,10 @@ def test_eval_render_sweep_and_curves_take_its_checkpoints(run_dir, tmp_path):
     assert result.exit_code == 0, result.output
     rows = json.loads(out.read_text())["results"]
     assert [(r["task"], r["envs"]) for r in rows] == [("alternating", 2), ("random", 2)]
+    sampled = tmp_path / "sampled.json"
+    result = runner.invoke(app, [*args, "--seconds", "2", "--sample", "--out", str(sampled)])
+    assert result.exit_code == 0, result.output
+    assert json.loads(sampled.read_text())["config"]["policy"].endswith("(sampled)")
     video = tmp_path / "agent.mp4"
     snapshot = run_dir / "snapshots" / "step_000000128.pt"
     args = ["render", "--checkpoint", str(snapshot), "--seconds", "1", "--out", str(video)]

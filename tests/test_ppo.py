@@ -152,6 +152,25 @@ def test_terminations_are_terminal_unless_bootstrapped(bootstrap):
     assert rows.truncations[:3, 0].tolist() == [False, bootstrap, False]
 
 
+def test_sampled_actions_come_from_each_envs_own_stream():
+    from aerialpush.random_streams import RandomStreams, stream_keys
+
+    env = PointMass(4, seed=0)
+    learner = PPO(env.obs_space, env.action_dim, 4, PPOConfig(hidden=(8,)))
+    obs = env.reset()
+
+    def streams(ids):
+        return RandomStreams(stream_keys(0, "t", [0.3] * len(ids), ids, "policy"), "cpu")
+
+    all_four = learner.recurrent_actor(4, streams([0, 1, 2, 3])).act(obs, explore=True)
+    last_two = learner.recurrent_actor(2, streams([2, 3]))
+    part = last_two.act({k: v[2:] for k, v in obs.items()}, explore=True)
+    assert torch.equal(all_four[2:], part)  # an env samples the same in any batch
+    greedy = learner.recurrent_actor(4, streams([0, 1, 2, 3])).act(obs, explore=False)
+    assert torch.equal(greedy, learner.act(obs)) and not torch.equal(greedy, all_four)
+    assert all_four.abs().max() <= 1.0
+
+
 def test_actions_are_bounded_and_deterministic_when_greedy():
     env = PointMass(64, seed=0)
     learner = PPO(env.obs_space, env.action_dim, 64, PPOConfig(init_log_std=1.0, hidden=(8,)))

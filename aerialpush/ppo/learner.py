@@ -66,11 +66,11 @@ class PPO:
         raw = dist.sample() if explore else dist.mean
         return ActorCritic.env_action(raw).cpu()
 
-    def recurrent_actor(self, num_envs: int, noise=None) -> PPO:
+    def recurrent_actor(self, num_envs: int, noise=None) -> PPOActor:
         """The policy for `num_envs` envs, as a Dreamer agent's `recurrent_actor` (this policy
-        keeps no per-env state, so it is the learner itself). `noise` is ignored: acting
-        without explore takes the policy's mean, which draws nothing."""
-        return self
+        keeps no per-env state). `noise`: None for torch's global generator when sampling, or
+        per-env streams whose `normal(shape)` gives [num_envs, *shape] (evaluation)."""
+        return PPOActor(self, noise)
 
     @torch.no_grad()
     def observe(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -197,3 +197,19 @@ class PPO:
         self.updates = int(state.get("updates", 0))
         if optimizers:
             self.optimizer.load_state_dict(state["model_opt"])
+
+
+class PPOActor:
+    """`act(obs, explore)`: the learner's policy mean, or with explore a sample whose noise comes
+    from `noise` (per-env streams; None: torch's global generator), clamped to [-1, 1]."""
+
+    def __init__(self, learner: PPO, noise=None):
+        self.learner, self.noise = learner, noise
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, torch.Tensor], explore: bool = False) -> torch.Tensor:
+        if not explore or self.noise is None:
+            return self.learner.act(obs, explore)
+        dist = self.learner.model.policy(self.learner.normalise(obs))
+        eps = self.noise.normal(dist.mean.shape[1:]).to(dist.mean)
+        return ActorCritic.env_action(dist.mean + dist.stddev * eps).cpu()
