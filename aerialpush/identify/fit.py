@@ -28,7 +28,8 @@ class IdentifyConfig:
     mass_guess: float = 0.0  # kg, the starting mass; 0: the assets' mass
     iterations: int = 12  # quasi-Newton iterations, one rollout and its backward pass each
     max_step: float = 0.5  # the largest step in log friction (and log mass) per iteration
-    tolerance: float = 2e-5  # stop when the best fit's step in log friction is below this
+    tolerance: float = 1e-3  # stop when the best fit's step in log friction is below this
+    jacobian_step: float = 1e-4  # relative step of the uncertainty's central differences
     yaw_length: float = 0.05  # m per rad: the yaw error's weight (the cube's half edge)
     min_displacement: float = 0.002  # m: a cube that moves less leaves the friction unidentifiable
     sim: SimConfig = SimConfig(precision="f64", cpu_threads=1)
@@ -41,6 +42,8 @@ class IdentifyConfig:
             raise ValueError(f"at most {BATCH} guesses, got {len(self.guesses)}")
         if self.iterations < 1 or not self.max_step > 0 or not self.tolerance > 0:
             raise ValueError("iterations >= 1, max_step > 0 and tolerance > 0 needed")
+        if not 0 < self.jacobian_step < 0.5:
+            raise ValueError(f"jacobian_step must be in (0, 0.5), got {self.jacobian_step!r}")
         if self.mass_guess < 0 or self.yaw_length <= 0 or self.min_displacement < 0:
             raise ValueError("mass_guess >= 0, yaw_length > 0 and min_displacement >= 0 needed")
 
@@ -89,7 +92,11 @@ class PushModel:
         position = observation.time / self.dt
         self.lower = position.floor().long().clamp(max=self.substeps - 1)
         self.weight = (position - self.lower).clamp(0.0, 1.0)
-        self.start_yaw = float(observation.cube[0, 2])
+        # the cube's start yaw: the median over the samples of the first REST_SECONDS (the cube
+        # at rest, before the arm reaches it), not the first sample alone, whose yaw noise would
+        # turn the simulated cube against the arm and bias the friction
+        at_rest = observation.time <= observation.time[0] + REST_SECONDS
+        self.start_yaw = float(observation.cube[at_rest, 2].median())
 
     def predict(self, friction, mass, start_xy) -> tuple[torch.Tensor, torch.Tensor]:
         """[G] friction, [G] kg, [G, 2] m -> ([G, T, 3] the cube's x, y, yaw at the samples,
@@ -158,6 +165,7 @@ class PushModel:
 
 
 UNSUPPORTED_PENALTY = 1.0  # m^2
+REST_SECONDS = 0.1  # s from the first sample during which the cube is taken to be at rest
 
 
 def _yaw(quat: torch.Tensor) -> torch.Tensor:
@@ -209,7 +217,9 @@ def identify(
     best = int(torch.argmin(f))
     friction = float(torch.exp(x[best, 0]))
     mass = float(torch.exp(x[best, 1])) if config.estimate_mass else mass0
-    sigma, noise, fitted = _uncertainty(model, friction, mass, config.estimate_mass)
+    sigma, noise, fitted = _uncertainty(
+        model, friction, mass, config.estimate_mass, config.jacobian_step
+    )
     rollouts += 1
     return IdentifyResult(
         friction=friction,
@@ -262,13 +272,15 @@ def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig):
     return x, f
 
 
-def _uncertainty(model: PushModel, friction: float, mass: float, with_mass: bool):
+def _uncertainty(
+    model: PushModel, friction: float, mass: float, with_mass: bool, step: float = 1e-4
+):
     """1-sigma of (friction, mass) from cov = s^2 (J^T J)^-1, J the (start-translation removed)
     residuals' Jacobian in (friction, [mass]) by central differences (one batched rollout), s^2
     the residuals' variance with the translation's 2 dof counted. Returns (sigmas, s, fitted
     [T, 3])."""
     base = torch.tensor([friction, mass], dtype=torch.float64)
-    steps = torch.tensor([1e-4 * friction, 1e-4 * mass], dtype=torch.float64)
+    steps = torch.tensor([step * friction, step * mass], dtype=torch.float64)
     names = [0, 1] if with_mass else [0]
     rows = [base]
     for i in names:
