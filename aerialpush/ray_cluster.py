@@ -70,6 +70,9 @@ def connected(address: str, num_cpus: int | None = None) -> Iterator[object]:
     kwargs = dict(logging_level="ERROR", log_to_driver=False)
     try:
         if address == "local":
+            # a private instance runs this command's work: at the usual priority, not Ray's
+            # default nice 15 for workers (behind any other busy process they would starve)
+            os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(num_cpus=num_cpus, include_dashboard=False, **kwargs)
         else:
             ray.init(address=address, **kwargs)

@@ -8,7 +8,9 @@ import socket
 from pathlib import Path
 
 OBJECT_STORE_BYTES = 200 * 1024**2  # the tests' object store, well under 500 MB
-RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
+# Ray starts its workers at nice 15: beside anything else busy on this machine (training runs, the
+# rest of the test run) they would starve, so the tests' Ray processes run at the usual priority
+RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_worker_niceness": "0"}
 
 
 def free_port() -> int:
