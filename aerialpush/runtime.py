@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import taichi as ti
 import torch
+
+from aerialpush.kernels.backend import ti
 
 _active: tuple | None = None
 

@@ -54,7 +54,7 @@ def measure_env(num_envs: int, depth: bool, seconds: float, sim: ap.SimConfig) -
 def _synchronise(device) -> None:
     """Wait for queued GPU work (Taichi's and torch's) before reading the clock."""
     if torch.device(device).type == "cuda":
-        import taichi as ti
+        from aerialpush.kernels.backend import ti
 
         ti.sync()
         torch.cuda.synchronize()

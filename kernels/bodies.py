@@ -6,8 +6,7 @@ optimisation every field access is a separate load or store, which made the cont
 several times slower than the arithmetic it does.
 """
 
-import taichi as ti
-
+from .backend import ti
 from .geometry import mat3, vec3, vec4
 
 VEHICLE = 0

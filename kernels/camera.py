@@ -2,9 +2,8 @@
 depth kernels (`render_depth`, `render_self_view`). `shaded.py` draws colour images with the same
 caster. Camera frame: x the optical axis, y left, z up."""
 
-import taichi as ti
-
 from . import raycast
+from .backend import ti
 from .bodies import OBJECT, VEHICLE
 from .constants import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE
 from .geometry import mat3, quat_to_mat, vec3, vec4

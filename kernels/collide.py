@@ -8,8 +8,7 @@ capsules (segment a-b and radius; a sphere is a capsule with a == b) and half-sp
 offset d: the solid is n . x <= d, the free side n . x >= d).
 """
 
-import taichi as ti
-
+from .backend import ti
 from .geometry import mat3, vec3
 
 MAX_BOX_BOX = 8  # clipped incident face: a quad cut by four planes has at most 8 vertices

@@ -7,8 +7,7 @@ Iterating this over all contacts (Gauss-Seidel) holds static friction without cr
 exactly mu lambda_n of tangential momentum per substep while sliding (deceleration mu g).
 """
 
-import taichi as ti
-
+from .backend import ti
 from .geometry import mat3, vec3
 
 vec2 = ti.math.vec2

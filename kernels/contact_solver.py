@@ -13,11 +13,11 @@ Jacobian's angular parts and the bodies' angular responses from `_prepare`, so a
 dot products and vector updates only.
 """
 
-import taichi as ti
-
 from . import bodies as bd
 from . import contact_laws as law
+from .backend import params_arg, ti
 from .geometry import mat3, vec3
+from .params import SolverParams
 
 
 @ti.data_oriented
@@ -125,7 +125,7 @@ class ContactSet:
         return inv_inertia, r
 
     @ti.func
-    def _prepare(self, i_b, bodies, solver: ti.template()):
+    def _prepare(self, i_b, bodies, solver: params_arg(SolverParams)):
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
             inv_mass_sum = self._inv_mass(m.a) + self._inv_mass(m.b)
@@ -175,7 +175,7 @@ class ContactSet:
             self.manifold[i_b, j] = m
 
     @ti.func
-    def solve(self, i_b, bodies, solver: ti.template()):
+    def solve(self, i_b, bodies, solver: params_arg(SolverParams)):
         """Sequential impulses on the velocities of `bodies` (a bodies.Bodies value; returned
         updated), restitution 0; solver: a params.SolverParams (substep, sweeps, bias)."""
         self._prepare(i_b, bodies, solver)

@@ -22,10 +22,9 @@ No global field is read after it is written in a differentiated kernel, no atomi
 the solver's impulses live in local variables, its sweeps and points are unrolled (`ti.static`).
 """
 
-import taichi as ti
-
 from . import contact_laws as law
 from . import diff_topology, scene
+from .backend import ti
 from .geometry import inv_inertia_world, quat_integrate, quat_to_mat, vec3, vec4
 from .params import WorldParams
 

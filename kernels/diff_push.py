@@ -27,13 +27,12 @@ Packed layouts (per env, float of the process's precision, W frame, SI units):
     params [PARAM_SIZE]: object-table friction mu, object mass (kg; the inertia scales with it).
 """
 
-import taichi as ti
-
 from . import collide, diff_topology, dynamics, scene
 from . import contact_laws as law
+from .backend import params_arg, ti
 from .constants import NUM_PLANES
 from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
-from .params import WorldParams
+from .params import SolverParams, WorldParams
 
 STATE_SIZE = 30
 INPUT_SIZE = 7
@@ -508,7 +507,7 @@ def _closest_t(a_l: vec3, ab: vec3, clamp: vec3, half: vec3, offset):
 @ti.func
 def _manifold_sweep(
     v_a, w_a, v_b, w_b, im_a, im_b, ii_a, ii_b, pos_a, pos_b,
-    count, points, depths, n, mu, lam, solver: ti.template(), smoothing: ti.template(),
+    count, points, depths, n, mu, lam, solver: params_arg(SolverParams), smoothing: ti.template(),
 ):  # fmt: skip
     """One sweep of ContactSet.solve over one manifold (normal n from body b to body a) with the
     bodies' velocities and the accumulated impulses `lam` (per point normal, then tangent 2,

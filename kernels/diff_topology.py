@@ -13,9 +13,8 @@ incident face at the table's edge, more than 4 points) are reported as unsupport
 Also here: the NaN-free norm and Coulomb projection that the differentiated sweeps use.
 """
 
-import taichi as ti
-
 from . import collide
+from .backend import ti
 from .geometry import vec3
 
 MAX_POINTS = 4  # a box face on a face: at most 4 points in the supported kinds

@@ -12,9 +12,8 @@ Where the Lee controller's horizontal force is exactly zero (hovering with no ve
 square root of its tilt limit has no derivative; the gradient there is not finite.
 """
 
-import taichi as ti
-
 from . import dynamics, scene
+from .backend import ti
 from .bodies import Bodies, Body
 from .constants import NUM_PLANES
 from .geometry import mat3, vec3, vec4

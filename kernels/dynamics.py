@@ -1,11 +1,11 @@
 """The forces of one substep: controller, motors, rotor wrench, gravity, the object's external
 force and the gyroscopic terms on the velocities; then semi-implicit position integration."""
 
-import taichi as ti
-
 from . import quadrotor
+from .backend import params_arg, ti
 from .constants import MODE_ACTION, MODE_THRUST
 from .geometry import inv_inertia_world, quat_integrate, quat_to_mat, vec3, vec4
+from .params import WorldParams
 
 
 @ti.func
@@ -37,7 +37,7 @@ def apply_rotors_and_forces(world: ti.template(), i_b, bodies, rotor_thrust: vec
 
 @ti.func
 def vehicle_forces(
-    p: ti.template(), motor_alpha, quat, vel, omega, rotor_thrust: vec4, cmd: vec4, mode
+    p: params_arg(WorldParams), motor_alpha, quat, vel, omega, rotor_thrust: vec4, cmd: vec4, mode
 ):
     """The vehicle's part of a substep's forces on plain vectors (W frame): controller (per
     `mode`), motor lag (motor_alpha = 1 - exp(-dt / tau)), rotor wrench, gravity and Euler's
@@ -70,7 +70,7 @@ def vehicle_forces(
 
 
 @ti.func
-def object_forces(p: ti.template(), quat, vel, omega, force, mass):
+def object_forces(p: params_arg(WorldParams), quat, vel, omega, force, mass):
     """The object's part of a substep's forces on plain vectors (W frame): gravity, the external
     force (N, at its centre) and the gyroscopic term, for a mass (kg) that scales the inertia
     (its assets' mass: the forward simulator's). Returns (velocity m/s, angular velocity rad/s)."""

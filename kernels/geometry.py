@@ -1,6 +1,6 @@
 """Rotation and quaternion helpers (unit quaternions stored as (w, x, y, z))."""
 
-import taichi as ti
+from .backend import ti
 
 vec3 = ti.math.vec3
 vec4 = ti.math.vec4

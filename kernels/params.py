@@ -6,7 +6,7 @@ compile-time constants, exactly as if each had been passed on its own.
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -27,10 +27,10 @@ class ControllerGains:
     k_rot: tuple[float, float, float]  # N m / rad
     k_omega: tuple[float, float, float]  # N m s / rad
     max_tilt: float  # rad
+    tan_max_tilt: float = field(init=False)  # tan(max_tilt), a field so every backend reads it
 
-    @property
-    def tan_max_tilt(self) -> float:
-        return math.tan(self.max_tilt)
+    def __post_init__(self):
+        object.__setattr__(self, "tan_max_tilt", math.tan(self.max_tilt))
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,12 @@
 """Quadrotor laws: the paper's action mapping, Lee velocity controller, allocation, motor lag."""
 
-import taichi as ti
-
+from .backend import params_arg, ti
 from .geometry import mat3, vec3, vec4, vee, yaw_of
+from .params import ActionScale, ControllerGains
 
 
 @ti.func
-def action_to_velocity_command(action: vec4, scale: ti.template()) -> vec4:
+def action_to_velocity_command(action: vec4, scale: params_arg(ActionScale)) -> vec4:
     """Paper eq. 1-4: a in [-1, 1]^4 (clipped) -> yaw-frame (v_x, v_y, v_z, w_z) (m/s, rad/s);
     scale: a params.ActionScale."""
     a = ti.min(ti.max(action, -1.0), 1.0)
@@ -39,7 +39,7 @@ def lee_velocity_control(
     mass,
     gravity,
     inertia: vec3,
-    gains: ti.template(),
+    gains: params_arg(ControllerGains),
 ):
     """Geometric velocity controller on SE(3) (Lee et al.; Aerial Gym's velocity controller).
 

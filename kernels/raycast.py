@@ -5,8 +5,7 @@ returns the parameter t of the first hit in front of the origin (t > 0), or NO_H
 ray whose component along the optical axis is 1, t is the hit's z-depth (m).
 """
 
-import taichi as ti
-
+from .backend import ti
 from .geometry import vec3
 
 NO_HIT = 1e9

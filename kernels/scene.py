@@ -6,9 +6,8 @@ feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walke
 so that every collision routine is compiled once.
 """
 
-import taichi as ti
-
 from . import collide
+from .backend import ti
 from .bodies import OBJECT, STATIC, VEHICLE
 from .constants import (
     BOX_CAGE,

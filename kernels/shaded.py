@@ -1,9 +1,8 @@
 """A shaded colour view of one env from any camera (for videos): the depth camera's ray caster,
 plus the surface normal and a colour per hit, Lambert shading and a floor checkerboard."""
 
-import taichi as ti
-
 from . import camera
+from .backend import ti
 from .bodies import OBJECT, VEHICLE
 from .constants import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE
 from .geometry import mat3, vec3

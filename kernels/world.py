@@ -9,9 +9,8 @@ gyroscopic terms (dynamics.py), contact generation (scene.py), sequential-impuls
 
 import math
 
-import taichi as ti
-
 from . import dynamics, scene
+from .backend import ti
 from .bodies import OBJECT, VEHICLE, Bodies, Body
 from .constants import NUM_PLANES, NUM_TOUCH_FLAGS
 from .contact_solver import ContactSet

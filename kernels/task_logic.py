@@ -1,0 +1,209 @@
+"""The push task's per-step logic in two kernels over the exported state (docs/spec.md sections 5-7):
+reward terms, goal completion and the termination tests (`rewards_and_endings`), and the
+observation vector (`observation`). The torch functions of aerialpush/task.py are the reference;
+these compute the same quantities in one launch each, one thread per env.
+
+Inputs and outputs are ndarrays (torch tensors passed without copies): `state` [N, 2, 13] (vehicle,
+object; pos, quat, vel, omega, as Simulator.raw_state()), `touch` [N, 5] int32 flags, goals and
+object positions [N, 2] float32, flags and counters int32.
+"""
+
+from dataclasses import dataclass
+
+from .backend import params_arg, ti
+from .constants import (
+    TOUCH_OBJECT_TABLE,
+    TOUCH_VEHICLE_ROOM,
+    TOUCH_VEHICLE_TABLE,
+)
+from .geometry import quat_to_mat, vec3
+
+NUM_TERMS = 4  # approach_xy, approach_z, progress, completion (aerialpush.task.REWARD_TERMS)
+STATE_DIM = 16
+# aerialpush.task.END_CAUSES, by index
+CAUSE_NON_FINITE, CAUSE_TOO_FAR, CAUSE_OFF_TABLE = 1, 2, 3
+CAUSE_TABLE, CAUSE_ROOM, CAUSE_TIME_LIMIT = 4, 5, 6
+# columns of the counters ndarray
+EPISODE_STEP, CONTACT_STEPS, OFF_TABLE_STEPS = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    """The task's constants (SI units), compiled into the kernels."""
+
+    manipulator_origin: tuple[float, float, float]  # m, in the vehicle's frame B
+    approach_xy_gain: float
+    approach_xy_threshold: float  # m
+    tilt_gain: float
+    approach_z_gain: float
+    approach_z_threshold: float  # m
+    progress_gain: float  # per m
+    completion_gain: float
+    completion_radius: float  # m
+    contact_limit: int  # env steps of vehicle contact that end an episode
+    off_table_limit: int  # env steps of the cube off the table that end an episode
+    max_distance: float  # m, vehicle from the table centre
+    table_centre: tuple[float, float, float]  # m, in W
+    table_contact_ends: bool  # False in evaluation mode
+    episode_steps: int
+
+
+@ti.func
+def f_plus(d, gain):
+    return gain / (1.0 + d * d)
+
+
+@ti.func
+def f_minus(d, gain, threshold):
+    out = -1.0
+    if d > threshold:
+        out = f_plus(d, gain) - gain - 1.0
+    return out
+
+
+@ti.func
+def _body(state: ti.template(), i_b, k):
+    """(pos, quat, vel, omega) of body k of env i_b in the exported state."""
+    pos = vec3(state[i_b, k, 0], state[i_b, k, 1], state[i_b, k, 2])
+    quat = ti.Vector([state[i_b, k, 3], state[i_b, k, 4], state[i_b, k, 5], state[i_b, k, 6]])
+    vel = vec3(state[i_b, k, 7], state[i_b, k, 8], state[i_b, k, 9])
+    omega = vec3(state[i_b, k, 10], state[i_b, k, 11], state[i_b, k, 12])
+    return pos, quat, vel, omega
+
+
+@ti.func
+def _position(state: ti.template(), i_b, k):
+    return vec3(state[i_b, k, 0], state[i_b, k, 1], state[i_b, k, 2])
+
+
+@ti.func
+def _xy_distance(ax, ay, bx, by):
+    return ti.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
+
+
+@ti.kernel
+def rewards_and_endings(
+    state: ti.types.ndarray(),
+    touch: ti.types.ndarray(),
+    non_finite: ti.types.ndarray(),
+    goal_xy: ti.types.ndarray(),
+    prev_object_xy: ti.types.ndarray(),
+    live: ti.types.ndarray(),
+    counters: ti.types.ndarray(),
+    terms: ti.types.ndarray(),
+    object_xy: ti.types.ndarray(),
+    goal_done: ti.types.ndarray(),
+    cause: ti.types.ndarray(),
+    p: params_arg(TaskParams),
+):
+    """One env step's task logic after the physics: the reward terms [N, 4] (0 where not live),
+    the object's xy [N, 2], goal_done [N] (live and within the completion radius of the goal
+    before switching), the end cause [N] (index into task.END_CAUSES, 0 while running) and the
+    counters [N, 3] (episode step, vehicle contact steps, cube-off-table steps) updated in place."""
+    for i_b in range(state.shape[0]):
+        pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
+        pos_o = _position(state, i_b, 1)
+        rot = quat_to_mat(quat_v)
+        p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
+        ox = ti.cast(pos_o[0], ti.f32)
+        oy = ti.cast(pos_o[1], ti.f32)
+        object_xy[i_b, 0] = ox
+        object_xy[i_b, 1] = oy
+        gx, gy = goal_xy[i_b, 0], goal_xy[i_b, 1]
+        d_og = _xy_distance(ox, oy, gx, gy)
+        delta = _xy_distance(prev_object_xy[i_b, 0], prev_object_xy[i_b, 1], gx, gy) - d_og
+        is_live = live[i_b] != 0
+        d_mo_xy = _xy_distance(p_m[0], p_m[1], pos_o[0], pos_o[1])
+        d_mo_z = ti.abs(p_m[2] - pos_o[2])
+        d_q = ti.abs(1.0 - rot[2, 2])
+        approach_xy = f_minus(d_mo_xy, p.approach_xy_gain, p.approach_xy_threshold) * (
+            1.0 + f_plus(d_q, p.tilt_gain)
+        )
+        approach_z = f_minus(d_mo_z, p.approach_z_gain, p.approach_z_threshold)
+        progress = p.progress_gain * delta
+        completion = 0.0
+        if d_og < p.completion_radius:
+            completion = p.completion_gain
+        if not is_live:
+            approach_xy, approach_z, progress, completion = 0.0, 0.0, 0.0, 0.0
+        terms[i_b, 0] = ti.cast(approach_xy, ti.f32)
+        terms[i_b, 1] = ti.cast(approach_z, ti.f32)
+        terms[i_b, 2] = ti.cast(progress, ti.f32)
+        terms[i_b, 3] = ti.cast(completion, ti.f32)
+        goal_done[i_b] = 1 if is_live and d_og < p.completion_radius else 0
+
+        if is_live:
+            counters[i_b, EPISODE_STEP] += 1
+        room = touch[i_b, TOUCH_VEHICLE_ROOM] != 0
+        table = touch[i_b, TOUCH_VEHICLE_TABLE] != 0 and p.table_contact_ends
+        if room or table:
+            counters[i_b, CONTACT_STEPS] += 1
+        else:
+            counters[i_b, CONTACT_STEPS] = 0
+        if touch[i_b, TOUCH_OBJECT_TABLE] != 0:
+            counters[i_b, OFF_TABLE_STEPS] = 0
+        else:
+            counters[i_b, OFF_TABLE_STEPS] += 1
+        centre = ti.Vector(p.table_centre)
+        far = (ti.cast(pos_v, ti.f32) - ti.cast(centre, ti.f32)).norm() > p.max_distance
+        contact_up = counters[i_b, CONTACT_STEPS] >= p.contact_limit
+        ending = 0  # the first that holds, in the order of task.END_CAUSES
+        if non_finite[i_b] != 0:
+            ending = CAUSE_NON_FINITE
+        elif far:
+            ending = CAUSE_TOO_FAR
+        elif counters[i_b, OFF_TABLE_STEPS] >= p.off_table_limit:
+            ending = CAUSE_OFF_TABLE
+        elif contact_up and table:
+            ending = CAUSE_TABLE
+        elif contact_up:
+            ending = CAUSE_ROOM
+        if not is_live:
+            ending = 0
+        if is_live and ending == 0 and counters[i_b, EPISODE_STEP] >= p.episode_steps:
+            ending = CAUSE_TIME_LIMIT
+        cause[i_b] = ending
+
+
+@ti.kernel
+def observation(
+    state: ti.types.ndarray(),
+    goal_xy: ti.types.ndarray(),
+    goal_z: ti.f32,
+    prev_object_xy: ti.types.ndarray(),
+    first: ti.types.ndarray(),
+    out: ti.types.ndarray(),
+    p: params_arg(TaskParams),
+):
+    """The state vector [N, 16] float32 (docs/spec.md section 5: roll, pitch, v_B, w_B, d_mo,
+    u_mo, d_og^xy, delta d_og^xy (0 where `first`), u_mg^xy) against the goals (goal_xy, goal_z)."""
+    for i_b in range(state.shape[0]):
+        pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
+        pos_o = _position(state, i_b, 1)
+        rot = quat_to_mat(quat_v)
+        p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
+        ox = ti.cast(pos_o[0], ti.f32)
+        oy = ti.cast(pos_o[1], ti.f32)
+        gx, gy = goal_xy[i_b, 0], goal_xy[i_b, 1]
+        d_og = _xy_distance(ox, oy, gx, gy)
+        delta = ti.cast(0.0, ti.f32)
+        if first[i_b] == 0:
+            delta = _xy_distance(prev_object_xy[i_b, 0], prev_object_xy[i_b, 1], gx, gy) - d_og
+        roll = ti.atan2(rot[2, 1], rot[2, 2])
+        pitch = ti.atan2(-rot[2, 0], ti.sqrt(rot[2, 1] ** 2 + rot[2, 2] ** 2))
+        to_obj = pos_o - p_m
+        d_mo = to_obj.norm()
+        u_mo = rot.transpose() @ to_obj / ti.max(d_mo, 1e-9)
+        to_goal = rot.transpose() @ (vec3(gx, gy, goal_z) - p_m)
+        norm_goal = ti.max(ti.sqrt(to_goal[0] ** 2 + to_goal[1] ** 2), 1e-9)
+        v_b = rot.transpose() @ vel_v
+        w_b = rot.transpose() @ omega_v
+        values = ti.Vector(
+            [
+                roll, pitch, v_b[0], v_b[1], v_b[2], w_b[0], w_b[1], w_b[2], d_mo,
+                u_mo[0], u_mo[1], u_mo[2], d_og, delta, to_goal[0] / norm_goal,
+                to_goal[1] / norm_goal,
+            ]
+        )  # fmt: skip
+        for k in ti.static(range(STATE_DIM)):
+            out[i_b, k] = ti.cast(values[k], ti.f32)
