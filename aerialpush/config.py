@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 TASKS = ("alternating", "random")
+TASK_LOGIC = ("kernel", "torch")  # EnvConfig.task_logic
 FRICTION_MIN = 0.0
 FRICTION_MAX = 2.0
 # the evaluation protocol (docs/spec.md section 9)
@@ -91,6 +92,10 @@ class EnvConfig:
     # of the usual one (behind the cube, on -x), from the env's own stream. 0: the fixed start.
     # A training-env option (evaluation builds its envs with the fixed start).
     start_bearing_spread: float = 0.0
+    # where the per-step task logic (reward, goals, terminations, observation) runs: "kernel"
+    # (one Taichi launch each, aerialpush/task_kernels.py) or "torch" (aerialpush/task.py, the
+    # reference); the two agree to float rounding (tests/test_task_kernels.py)
+    task_logic: str = "kernel"
     reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
@@ -122,6 +127,10 @@ class EnvConfig:
                     f"env_ids must be {self.num_envs} whole numbers >= 0, got {self.env_ids!r}"
                 )
             object.__setattr__(self, "env_ids", ids)
+        if self.task_logic not in TASK_LOGIC:
+            raise ValueError(
+                f"task_logic must be one of {', '.join(TASK_LOGIC)}, got {self.task_logic!r}"
+            )
         spread = self.start_bearing_spread
         if isinstance(spread, bool) or not (
             isinstance(spread, (int, float)) and 0.0 <= spread <= math.pi

@@ -21,6 +21,7 @@ from aerialpush.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyViews
 from aerialpush.config import EnvConfig, env_ids, friction_values
 from aerialpush.random_streams import RandomStreams, stream_keys
 from aerialpush.simulator import Simulator, Touch
+from aerialpush.task_kernels import TaskKernels, task_params
 
 PRIVILEGED_PREFIX = "priv/"
 
@@ -75,9 +76,14 @@ class PushEnv:
         self.goal_xy = torch.zeros(n, 2, device=dev)
         self.prev_object_xy = torch.zeros(n, 2, device=dev)
         self.goals_completed = torch.zeros(n, dtype=torch.int64, device=dev)
-        self.episode_step = torch.zeros(n, dtype=torch.int64, device=dev)
-        self.contact_steps = torch.zeros(n, dtype=torch.int64, device=dev)
-        self.off_table_steps = torch.zeros(n, dtype=torch.int64, device=dev)
+        # episode step, steps of vehicle contact, steps of the cube off the table: columns of
+        # one int32 buffer (the task kernel updates it in place), named by views
+        self._counters = torch.zeros(n, 3, dtype=torch.int32, device=dev)
+        self.episode_step, self.contact_steps, self.off_table_steps = self._counters.unbind(1)
+        self._task_kernels = None
+        if cfg.task_logic == "kernel":
+            params = task_params(cfg, assets.manipulator_origin, assets.table_top_z)
+            self._task_kernels = TaskKernels(n, params, dev)
         self._needs_reset = torch.ones(n, dtype=torch.bool, device=dev)
         self._contact_limit = round(cfg.contact_timeout / cfg.control_dt)
         self._off_table_limit = round(cfg.object_off_table_timeout / cfg.control_dt)
@@ -139,7 +145,7 @@ class PushEnv:
         zeros = torch.zeros(self.num_envs, device=self.device)
         terms = {name: zeros for name in task.REWARD_TERMS}
         flags = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        return self._observe(self._kinematics(), zeros, terms, mask, flags, flags, zeros)
+        return self._observe(zeros, terms, mask, flags, flags, zeros)
 
     def step(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
         """Advance 0.1 s with action [N, 4] in [-1, 1] (clipped); see the class docstring."""
@@ -149,7 +155,36 @@ class PushEnv:
         self.sim.step(self.config.substeps_per_step)
         touch = self.sim.state_touch()
         self._reset_envs(resetting)
+        live = ~resetting
+        if self._task_kernels is not None:
+            terms, obj_xy, done_goal, cause = self._task_kernels.rewards_and_endings(
+                self.sim.raw_state(), touch, self.goal_xy, self.prev_object_xy, live,
+                self._counters,
+            )  # fmt: skip
+            terms = terms.clone()  # the kernels' buffer is rewritten at the next step
+            reward = terms.sum(-1)
+            terms = dict(zip(task.REWARD_TERMS, terms.unbind(-1), strict=True))
+        else:
+            terms, obj_xy, done_goal, cause = self._task_step_torch(touch, live)
+            reward = sum(terms.values())
 
+        # completions switch the goal; the observation then refers to the new goal
+        if done_goal.any():
+            self.goals_completed += done_goal.long()
+            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal], done_goal)
+            self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
+
+        last = cause > 0
+        terminal = last & (cause != task.END_CAUSES.index("time_limit"))
+        self._needs_reset = last
+        obs = self._observe(reward, terms, resetting, last, terminal, cause)
+        self.prev_object_xy = obj_xy.clone()
+        return obs
+
+    def _task_step_torch(self, touch: torch.Tensor, live: torch.Tensor) -> tuple:
+        """The reference task logic in torch (aerialpush/task.py): (reward terms, object xy
+        [N, 2], goal done [N] bool, end cause [N] int64 with the time limit); updates the
+        counters. What the task kernels compute in one launch (`TaskKernels`)."""
         kin = self._kinematics()
         obj_xy = kin.p_o[:, :2].float()
         d_og = task.goal_distance(obj_xy, self.goal_xy)
@@ -157,28 +192,14 @@ class PushEnv:
         terms = task.reward_terms(
             kin, delta, d_og, self.config.reward, self.config.completion_radius
         )
-        live = ~resetting
         terms = {k: torch.where(live, v.float(), 0.0) for k, v in terms.items()}
-        reward = sum(terms.values())
-
-        # completions switch the goal; the observation then refers to the new goal
         done_goal = live & (d_og < self.config.completion_radius)
-        if done_goal.any():
-            self.goals_completed += done_goal.long()
-            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal], done_goal)
-            self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
-
-        self.episode_step += live.long()
+        self.episode_step += live.int()
         cause = self._termination_cause(kin, touch)
         cause = torch.where(live, cause, 0)
         time_up = live & (self.episode_step >= self.config.episode_steps)
-        terminal = cause > 0
-        cause = torch.where(time_up & ~terminal, task.END_CAUSES.index("time_limit"), cause)
-        last = terminal | time_up
-        self._needs_reset = last
-        obs = self._observe(kin, reward, terms, resetting, last, terminal, cause)
-        self.prev_object_xy = obj_xy.clone()
-        return obs
+        cause = torch.where(time_up & (cause == 0), task.END_CAUSES.index("time_limit"), cause)
+        return terms, obj_xy, done_goal, cause
 
     # ------------------------------------------------------------------ internals
     def _kinematics(self) -> task.Kinematics:
@@ -225,9 +246,9 @@ class PushEnv:
         cfg = self.config
         room = touch[:, Touch.VEHICLE_ROOM].bool()
         table = touch[:, Touch.VEHICLE_TABLE].bool() & (not cfg.eval_mode)
-        self.contact_steps = torch.where(room | table, self.contact_steps + 1, 0)
+        self.contact_steps.copy_(torch.where(room | table, self.contact_steps + 1, 0))
         on_table = touch[:, Touch.OBJECT_TABLE].bool()
-        self.off_table_steps = torch.where(on_table, 0, self.off_table_steps + 1)
+        self.off_table_steps.copy_(torch.where(on_table, 0, self.off_table_steps + 1))
         far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
         broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
         contact_up = self.contact_steps >= self._contact_limit
@@ -243,7 +264,13 @@ class PushEnv:
             cause = torch.where(holds, task.END_CAUSES.index(name), cause)
         return cause
 
-    def _observe(self, kin, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
+    def _state_vector(self, first: torch.Tensor) -> torch.Tensor:
+        """[N, 16] float32, a new tensor: the observation against the current goals."""
+        if self._task_kernels is not None:
+            return self._task_kernels.observation(
+                self.sim.raw_state(), self.goal_xy, self._goals.goal_z, self.prev_object_xy, first
+            )
+        kin = self._kinematics()
         obj_xy = kin.p_o[:, :2].float()
         d_og = task.goal_distance(obj_xy, self.goal_xy)
         delta = torch.where(
@@ -251,8 +278,11 @@ class PushEnv:
         )
         goal = self._goals.with_height(self.goal_xy).to(kin.p_m.dtype)
         state = task.observation(kin, goal, d_og.to(kin.p_m.dtype), delta.to(kin.p_m.dtype))
+        return state.float()
+
+    def _observe(self, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
         obs = {
-            "state": state.float(),
+            "state": self._state_vector(first),
             "reward": reward.float(),
             "is_first": first.clone(),
             "is_last": last.clone(),

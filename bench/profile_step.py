@@ -1,6 +1,7 @@
 """Where one env step's time goes: contact solver sweeps and the rest of the physics substep (at
-hover), then, under random actions, the physics, the depth render and the torch task logic of
-`PushEnv.step`. Writes bench/results/profile.json.
+hover), then, under random actions, the physics, the depth render and the rest of `PushEnv.step`
+(the task logic, in its kernels and, for comparison, in torch: EnvConfig.task_logic). Writes
+bench/results/profile.json.
 
     python bench/profile_step.py [--envs 1024]
 """
@@ -60,8 +61,10 @@ def main() -> None:
     out["ns_per_env_substep_per_sweep"] = 1e6 * per_sweep / (20 * n)
     out["ns_per_env_substep_without_solver_sweeps"] = 1e6 * (t1 - per_sweep) / (20 * n)
     # the full env step under random actions, split by timing the physics and the render inside it
-    for depth in (False, True):
-        env = ap.PushEnv(ap.EnvConfig(num_envs=n, depth=depth, seed=0))
+    cases = {"state": (False, "kernel"), "state_torch_task": (False, "torch")}
+    cases["depth"] = (True, "kernel")
+    for key, (depth, logic) in cases.items():
+        env = ap.PushEnv(ap.EnvConfig(num_envs=n, depth=depth, seed=0, task_logic=logic))
         parts = {"physics": 0.0, "render": 0.0}
         _time_calls(env.sim, "step", parts, "physics")
         _time_calls(env.sim, "render_depth", parts, "render")
@@ -75,7 +78,6 @@ def main() -> None:
         for _ in range(steps):
             env.step(torch.rand(n, 4, generator=g) * 2 - 1)
         total = 1000 * (time.perf_counter() - start) / steps
-        key = "depth" if depth else "state"
         out[f"random_actions_{key}"] = {
             "env_step_ms": total,
             "physics_ms": 1000 * parts["physics"] / steps,

@@ -35,6 +35,7 @@ MODULE_LAYER = {
     "aerialpush.assets_io": "simulator",
     "aerialpush.body_views": "simulator",
     "aerialpush.simulator": "simulator",
+    "aerialpush.task_kernels": "simulator",  # launches the task kernels for the env
     "aerialpush.diff": "simulator",
     "aerialpush.diff.cube": "simulator",
     "aerialpush.diff.vehicle": "simulator",
