@@ -90,20 +90,33 @@ def evaluate_task(
 
     result = rollout(env, policy, steps, advance)
     frictions = config.frictions
-    per_friction = result.goals.view(len(frictions), config.envs)
-    return [completion_row(task, m, per_friction[k].tolist()) for k, m in enumerate(frictions)]
+    goals = result.goals.view(len(frictions), config.envs)
+    returns = result.returns.view(len(frictions), config.envs)
+    return [
+        completion_row(task, m, goals[k].tolist(), returns[k].tolist())
+        for k, m in enumerate(frictions)
+    ]
 
 
-def completion_row(task: str, friction: float, completions: list[int]) -> dict:
-    """The result row of one (task, friction) from its envs' goal counts, in env order."""
+def completion_row(
+    task: str, friction: float, completions: list[int], returns: list[float]
+) -> dict:
+    """The result row of one (task, friction) from its envs' goal counts and episode returns
+    (the task's reward summed over the episode), both in env order."""
+    if len(returns) != len(completions):
+        raise ValueError(f"{len(completions)} goal counts but {len(returns)} returns")
     values = torch.tensor(completions, dtype=torch.float64)
+    gains = torch.tensor(returns, dtype=torch.float64)
     return {
         "task": task,
         "friction": float(friction),
         "envs": len(completions),
         "completions_mean": values.mean().item(),
         "completions_std": values.std(unbiased=False).item(),
+        "return_mean": gains.mean().item(),
+        "return_std": gains.std(unbiased=False).item(),
         "completions": list(completions),
+        "returns": list(returns),
     }
 
 

@@ -114,6 +114,7 @@ def run_cell(spec: PolicySpec, cell: Cell, config: EvalConfig, threads: int, kil
     result = evaluate(sub, make, show_progress=False, depth_size=source.depth_size)
     return {
         "completions": result["results"][0]["completions"],
+        "returns": result["results"][0]["returns"],
         "node": ray.get_runtime_context().get_node_id(),
         "pid": os.getpid(),
         "seconds": time.perf_counter() - start,
@@ -194,11 +195,14 @@ def sweep_on_ray(
             )
     rows, gathered = [], {}
     for k, c in enumerate(cells):
-        gathered.setdefault((c.policy, c.task, c.friction), []).extend(outputs[k]["completions"])
-    for (p, task, mu), completions in gathered.items():
-        rows.append({"policy": specs[p].label, **completion_row(task, mu, completions)})
+        goals, returns = gathered.setdefault((c.policy, c.task, c.friction), ([], []))
+        goals.extend(outputs[k]["completions"])
+        returns.extend(outputs[k]["returns"])
+    for (p, task, mu), (goals, returns) in gathered.items():
+        rows.append({"policy": specs[p].label, **completion_row(task, mu, goals, returns)})
+    per_env = ("completions", "returns")
     records = [
-        {**dataclasses.asdict(c), **{k: v for k, v in outputs[i].items() if k != "completions"}}
+        {**dataclasses.asdict(c), **{k: v for k, v in outputs[i].items() if k not in per_env}}
         for i, c in enumerate(cells)
     ]
     return rows, records

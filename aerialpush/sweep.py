@@ -48,18 +48,11 @@ def write_sweep(out_dir: Path, cells: list[dict], config: dict) -> dict[str, Pat
     }
     buffer = io.StringIO()
     writer = csv.writer(buffer)
-    writer.writerow(["policy", "task", "friction", "envs", "completions_mean", "completions_std"])
+    columns = ["policy", "task", "friction", "envs", "completions_mean", "completions_std"]
+    columns += ["return_mean", "return_std"]
+    writer.writerow(columns)
     for c in cells:
-        writer.writerow(
-            [
-                c["policy"],
-                c["task"],
-                c["friction"],
-                c["envs"],
-                c["completions_mean"],
-                c["completions_std"],
-            ]
-        )
+        writer.writerow([c[name] for name in columns])
     write_atomic(paths["csv"], buffer.getvalue().encode())
     write_atomic(paths["json"], json.dumps({"results": cells, "config": config}, indent=2).encode())
     write_atomic(paths["png"], _figure_png(cells, config.get("seconds", 100.0)))

@@ -1,6 +1,7 @@
 """The command line through typer's CliRunner."""
 
 import json
+import math
 
 import cv2
 import pytest
@@ -39,11 +40,16 @@ def test_eval_writes_results_of_the_documented_shape(tmp_path):
             "envs",
             "completions_mean",
             "completions_std",
+            "return_mean",
+            "return_std",
             "completions",
+            "returns",
         }
-        assert row["envs"] == 3 and len(row["completions"]) == 3
+        assert row["envs"] == 3 and len(row["completions"]) == len(row["returns"]) == 3
         assert all(isinstance(c, int) for c in row["completions"])
         assert row["completions_mean"] == pytest.approx(sum(row["completions"]) / 3)
+        assert row["return_mean"] == pytest.approx(sum(row["returns"]) / 3)
+        assert all(math.isfinite(r) and r != 0.0 for r in row["returns"])
     assert payload["config"]["seed"] == 12345 and payload["config"]["policy"] == "zero"
     assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
 
@@ -82,7 +88,9 @@ def test_sweep_writes_csv_json_and_png(tmp_path):
     result = runner.invoke(app, [*args, "--envs", "2", "--seconds", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     lines = (out / "sweep.csv").read_text().splitlines()
-    assert lines[0] == "policy,task,friction,envs,completions_mean,completions_std"
+    assert lines[0] == (
+        "policy,task,friction,envs,completions_mean,completions_std,return_mean,return_std"
+    )
     assert len(lines) == 1 + 2 * 2 * 2  # policies x tasks x frictions
     cells = json.loads((out / "sweep.json").read_text())["results"]
     assert {(c["policy"], c["task"], c["friction"]) for c in cells} == {
