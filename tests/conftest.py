@@ -32,13 +32,25 @@ def sim(sim4: ap.Simulator) -> ap.Simulator:
     return sim4
 
 
-@pytest.fixture(scope="module")
-def ray_local():
-    """A local Ray instance (2 CPUs) for one test module, shut down after it."""
+@pytest.fixture(scope="session")
+def _ray_shutdown_at_exit():
+    yield
+    import sys
+
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        ray.shutdown()
+
+
+@pytest.fixture()
+def ray_local(_ray_shutdown_at_exit):
+    """A local Ray instance (2 CPUs), started on first use and kept for the rest of the session:
+    its workers, once they have imported the package and loaded the kernels, serve the later
+    tests. A test that connects to another cluster shuts it down first (`ray.shutdown()`); the
+    next test that asks for it starts a new one."""
+    import ray
     from ray_support import init_local_ray
 
-    ray = init_local_ray(num_cpus=2)
-    try:
-        yield ray
-    finally:
-        ray.shutdown()
+    if not ray.is_initialized():
+        init_local_ray(num_cpus=2)
+    return ray

@@ -2,6 +2,7 @@
 against a head node from `ray start --head`, and a sweep spread over both nodes of a simulated
 two-node cluster (`ray.cluster_utils.Cluster`) with the local sweep's numbers."""
 
+import json
 import os
 import subprocess
 import sys
@@ -37,6 +38,10 @@ def _ray_cli(*args):
 
 
 def test_sweep_through_the_cli_on_a_head_node_started_here(tmp_path):
+    # `ray stop --force` below stops every Ray process on this machine: first disconnect from
+    # the session's local instance (conftest.ray_local), which it would take down with this process
+    if ray.is_initialized():
+        ray.shutdown()
     port = free_port()
     _ray_cli("get-auth-token", "--generate")
     started = _ray_cli(
@@ -67,27 +72,14 @@ def test_sweep_through_the_cli_on_a_head_node_started_here(tmp_path):
 
 
 def test_a_sweep_spreads_over_both_nodes_of_a_two_node_cluster():
-    from ray.cluster_utils import Cluster
-
-    from aerialpush.evaluate import EvalConfig, evaluate
-    from aerialpush.policies import policy_source
-    from aerialpush.ray_sweep import sweep_on_ray
-
-    os.environ.update(RAY_ENV)
-    # both nodes on this machine's own address: Ray turns a 127.0.0.1 cluster address into it
-    # when a driver connects, so nodes pinned to 127.0.0.1 could not be reached
-    node_args = {"num_cpus": 1, "object_store_memory": OBJECT_STORE_BYTES // 2}
-    cluster = Cluster(
-        initialize_head=True, head_node_args={**node_args, "include_dashboard": False}
+    script = Path(__file__).parent / "ray_two_nodes.py"
+    env = {**os.environ, **RAY_ENV}
+    result = subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=300
     )
-    try:
-        cluster.add_node(**node_args)
-        ray.init(address=cluster.address, logging_level="ERROR", log_to_driver=False)
-        config = EvalConfig(tasks=("random",), frictions=(0.3, 0.5), envs=8, seconds=4.0)
-        rows, records = sweep_on_ray([("random", None)], config, chunk_envs=4)
-        assert len({r["node"] for r in records}) == 2  # 4 one-CPU tasks on two one-CPU nodes
-        expected = evaluate(config, policy_source("random", None, config.seed).make, False)
-        assert [{k: v for k, v in r.items() if k != "policy"} for r in rows] == expected["results"]
-    finally:
-        ray.shutdown()
-        cluster.shutdown()
+    assert result.returncode == 0, result.stderr[-2000:]
+    out = json.loads(result.stdout.strip().splitlines()[-1])
+    assert len(out["nodes"]) == 2  # 4 one-CPU tasks on two one-CPU nodes
+    rows = [{k: v for k, v in r.items() if k != "policy"} for r in out["rows"]]
+    assert rows == out["expected"]
+    assert len({tuple(r["returns"]) for r in rows}) == 2  # the two frictions' envs differ

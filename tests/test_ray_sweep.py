@@ -21,7 +21,9 @@ from ray_support import free_port, untrained_checkpoint  # noqa: E402
 
 pytest.importorskip("ray")
 runner = CliRunner()
-SWEEP = ["sweep", "--friction", "0.3,0.5", "--task", "random", "--envs", "8", "--seconds", "6"]
+# one friction (the sweeps of tests/test_ray_clusters.py gather two), random goals; the rows hold
+# each env's goal count and return, so that they differ between policies and envs
+SWEEP = ["sweep", "--friction", "0.4", "--task", "random", "--envs", "8", "--seconds", "4"]
 
 
 @pytest.fixture(scope="module")
@@ -38,15 +40,15 @@ def test_ray_sweep_equals_the_local_sweep(ray_local, checkpoint, tmp_path):
         [*SWEEP, *policies, "--out", str(tmp_path / "ray"), "--ray", "auto", "--chunk-envs", "4"],
     )
     assert on_ray.exit_code == 0, on_ray.output
-    assert "[12/12]" in on_ray.output  # 3 policies x 2 frictions x 2 chunks, progress shown
+    assert "[6/6]" in on_ray.output  # 3 policies x 2 chunks of 4 envs, progress shown
     for name in ("sweep.csv", "sweep.json"):
         assert (tmp_path / "ray" / name).read_text() == (tmp_path / "local" / name).read_text()
     assert (tmp_path / "ray" / "sweep.png").stat().st_size > 0
     results = json.loads((tmp_path / "ray" / "sweep.json").read_text())["results"]
-    assert [r["policy"] for r in results] == [str(checkpoint)] * 2 + ["scripted"] * 2 + [
-        "random"
-    ] * 2
-    assert all(len(r["completions"]) == 8 for r in results)
+    assert [r["policy"] for r in results] == [str(checkpoint), "scripted", "random"]
+    assert all(len(r["completions"]) == len(r["returns"]) == 8 for r in results)
+    returns = [r["returns"] for r in results]  # what the equality above is made of
+    assert len({tuple(r) for r in returns}) == 3 and all(len(set(r)) > 1 for r in returns)
 
 
 def test_a_worker_killed_mid_cell_is_retried_with_the_same_results(ray_local, tmp_path):
@@ -54,9 +56,7 @@ def test_a_worker_killed_mid_cell_is_retried_with_the_same_results(ray_local, tm
     from aerialpush.policies import policy_source
     from aerialpush.ray_sweep import sweep_on_ray
 
-    config = EvalConfig(
-        policy="scripted", tasks=("random",), frictions=(0.3, 0.5), envs=4, seconds=6.0
-    )
+    config = EvalConfig(policy="scripted", tasks=("random",), frictions=(0.4,), envs=4, seconds=4.0)
     expected = evaluate(config, policy_source("scripted", None, config.seed).make, False)
     marker = tmp_path / "killed"
     rows, records = sweep_on_ray([("scripted", None)], config, kill_marker=marker)
