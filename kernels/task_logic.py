@@ -10,7 +10,7 @@ object positions [N, 2] float32, flags and counters int32.
 
 from dataclasses import dataclass
 
-from .backend import params_arg, ti
+from .backend import ti
 from .constants import (
     TOUCH_OBJECT_TABLE,
     TOUCH_VEHICLE_ROOM,
@@ -94,7 +94,7 @@ def rewards_and_endings(
     object_xy: ti.types.ndarray(),
     goal_done: ti.types.ndarray(),
     cause: ti.types.ndarray(),
-    p: params_arg(TaskParams),
+    p: ti.template(),
 ):
     """One env step's task logic after the physics: the reward terms [N, 4] (0 where not live),
     the object's xy [N, 2], goal_done [N] (live and within the completion radius of the goal
@@ -173,7 +173,7 @@ def observation(
     prev_object_xy: ti.types.ndarray(),
     first: ti.types.ndarray(),
     out: ti.types.ndarray(),
-    p: params_arg(TaskParams),
+    p: ti.template(),
 ):
     """The state vector [N, 16] float32 (docs/spec.md section 5: roll, pitch, v_B, w_B, d_mo,
     u_mo, d_og^xy, delta d_og^xy (0 where `first`), u_mg^xy) against the goals (goal_xy, goal_z)."""
