@@ -3,7 +3,7 @@ hover), then, under random actions, the physics, the depth render and the rest o
 (the task logic, in its kernels and, for comparison, in torch: EnvConfig.task_logic). Writes
 bench/results/profile.json.
 
-    python bench/profile_step.py [--envs 1024]
+    python bench/profile_step.py [--envs 1024] [--out bench/results/profile.json]
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=1024)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--out", type=Path, default=RESULTS / "profile.json")
     args = parser.parse_args()
     torch.set_num_threads(2)
     n = args.envs
@@ -87,8 +88,8 @@ def main() -> None:
         if depth:
             out["rays_per_s"] = n * 64 * 64 / (parts["render"] / steps)
         print(key, json.dumps(out[f"random_actions_{key}"]), flush=True)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "profile.json").write_text(json.dumps(out, indent=2))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2))
     print(json.dumps(out, indent=2))
 
 
