@@ -38,9 +38,10 @@ def _rollout(task: str, logic: str, eval_mode: bool = False) -> list[dict]:
     return steps
 
 
-@pytest.mark.parametrize("task", ["alternating", "random"])
-def test_task_kernels_agree_with_the_torch_reference(task):
-    reference, kernel = _rollout(task, "torch"), _rollout(task, "kernel")
+# training mode on the alternating task, evaluation mode (table contact ends nothing) on random goals
+@pytest.mark.parametrize("task, eval_mode", [("alternating", False), ("random", True)])
+def test_task_kernels_agree_with_the_torch_reference(task, eval_mode):
+    reference, kernel = _rollout(task, "torch", eval_mode), _rollout(task, "kernel", eval_mode)
     exact = ["is_first", "is_last", "is_terminal", "log/end_cause", "log/goals_completed"]
     exact += ["log/episode_step", "priv/goal_xy"]
     for t, (a, b) in enumerate(zip(reference, kernel, strict=True)):
@@ -59,20 +60,10 @@ def test_task_kernels_agree_with_the_torch_reference(task):
         for c, last in zip(step["log/end_cause"], step["is_last"], strict=True)
         if last
     )
-    assert {"time_limit", "vehicle_table_contact", "vehicle_room_contact"} <= set(causes)
-    assert causes["object_off_table"] > 0
+    expected = {"time_limit", "vehicle_room_contact", "object_off_table"}
+    assert expected <= set(causes), causes
+    assert ("vehicle_table_contact" in causes) == (not eval_mode), causes
     assert max(int(s["log/goals_completed"].max()) for s in reference) >= 1
-
-
-def test_in_evaluation_mode_table_contact_ends_nothing_on_either_path():
-    reference, kernel = (
-        _rollout("alternating", "torch", True),
-        _rollout("alternating", "kernel", True),
-    )
-    for a, b in zip(reference, kernel, strict=True):
-        assert torch.equal(a["log/end_cause"], b["log/end_cause"])
-    ends = {int(c) for step in kernel for c in step["log/end_cause"]}
-    assert END_CAUSES.index("vehicle_table_contact") not in ends
 
 
 def test_an_unknown_task_logic_is_rejected():
