@@ -5,7 +5,7 @@ whether the backend reproduces Taichi's trajectory (the final raw state of a fix
 run, max abs difference). Writes bench/results/kernel_runtime.{json,md}.
 
     python bench/kernel_runtime.py [--backends taichi quadrants] [--threads 1 2] [--repeats 2]
-        [--envs 1024] [--depth-envs 256] [--seconds 5]
+        [--envs 64 1024] [--depth-envs 256] [--seconds 5]
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 CHECK_ENVS, CHECK_STEPS = 16, 50  # the trajectory compared between backends
 
 
-def measure(envs: int, depth_envs: int, seconds: float, threads: int, state_out: str) -> dict:
+def measure(envs: list[int], depth_envs: int, seconds: float, threads: int, state_out: str) -> dict:
     """In this process: first-step time, throughput state-only and with depth, the check state."""
     start = time.perf_counter()
     import torch
@@ -43,7 +43,7 @@ def measure(envs: int, depth_envs: int, seconds: float, threads: int, state_out:
     for _ in range(CHECK_STEPS):
         env.step(torch.rand(CHECK_ENVS, 4, generator=g) * 2 - 1)
     torch.save(env.sim.raw_state().clone(), state_out)
-    state = measure_env(envs, False, seconds, sim)
+    state = {n: measure_env(n, False, seconds, sim) for n in envs}
     depth = measure_env(depth_envs, True, seconds, sim) if depth_envs else None
     return {
         "backend": backend.NAME,
@@ -56,7 +56,7 @@ def measure(envs: int, depth_envs: int, seconds: float, threads: int, state_out:
 
 def run_one(backend: str, threads: int, args, state_out: str) -> dict:
     cmd = [sys.executable, __file__, "--one", "--threads", str(threads), "--state-out", state_out]
-    cmd += ["--envs", str(args.envs), "--depth-envs", str(args.depth_envs)]
+    cmd += ["--envs", *map(str, args.envs), "--depth-envs", str(args.depth_envs)]
     cmd += ["--seconds", str(args.seconds)]
     env = {**os.environ, "AERIALPUSH_KERNEL_BACKEND": backend, "OMP_NUM_THREADS": str(threads)}
     out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
@@ -68,7 +68,7 @@ def main() -> None:
     parser.add_argument("--backends", nargs="+", default=["taichi", "quadrants"])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--envs", type=int, default=1024)
+    parser.add_argument("--envs", type=int, nargs="+", default=[64, 1024])
     parser.add_argument("--depth-envs", type=int, default=256, help="0: no depth measurement")
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--one", action="store_true", help="measure one setting in this process")
@@ -108,15 +108,17 @@ def main() -> None:
     lines = [
         f"{result['machine']}; load average at the end {load[0]:.2f}",
         "",
-        f"| backend | threads | repeat | first step (s) | env-steps/s, {args.envs} envs (state) "
-        f"| env-steps/s, {args.depth_envs} envs (64x64 depth) | max abs diff to the first row |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| backend | threads | repeat | first step (s) | "
+        + "".join(f"env-steps/s, {n} envs (state) | " for n in args.envs)
+        + f"env-steps/s, {args.depth_envs} envs (64x64 depth) | max abs diff to the first row |",
+        "|---|---:|---:|---:|" + "---:|" * len(args.envs) + "---:|---:|",
     ]
     for r in rows:
         depth = f"{r['depth']['env_steps_per_s']:,.0f}" if r["depth"] else "-"
+        state = "".join(f"{r['state'][str(n)]['env_steps_per_s']:,.0f} | " for n in args.envs)
         lines.append(
-            f"| {r['backend']} | {r['threads']} | {r['repeat']} | {r['first_step_s']:.1f} "
-            f"| {r['state']['env_steps_per_s']:,.0f} | {depth} | {r['max_abs_diff_to_first']:.2e} |"
+            f"| {r['backend']} | {r['threads']} | {r['repeat']} | {r['first_step_s']:.1f} | "
+            f"{state}{depth} | {r['max_abs_diff_to_first']:.2e} |"
         )
     (RESULTS / "kernel_runtime.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
