@@ -53,6 +53,8 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "cpu": ("cpu", []),
     "paper": ("paper", []),
     "cpu-bf16": ("cpu", [BF16]),
+    # the world model's scan compiled by torch.compile (agent.compile)
+    "cpu-compile": ("cpu", ["agent.compile=true"]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),

@@ -29,10 +29,18 @@ class DreamerConfig:
     # parameters, optimiser and losses in float32), as the reference's bfloat16 compute;
     # "fp32": everything in float32
     precision: str = "fp32"
+    # torch.compile the world model's scan over time (RSSM.observe, fused over its steps):
+    # 2.3x faster forward and backward for the `cpu` preset's batch (0.11 s instead of 0.25 s,
+    # measured on the 2-core machine) after a one-off compilation of several minutes per process
+    # (cached on disk by torch's inductor); its latent samples come from inductor's random
+    # numbers, not torch's global generator, so a run differs from the same seed without it
+    compile: bool = False
 
     def __post_init__(self):
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if not isinstance(self.compile, bool):
+            raise ValueError(f"compile must be true or false, got {self.compile!r}")
 
 
 class Dreamer:
@@ -48,6 +56,9 @@ class Dreamer:
         self.device = torch.device(device)
         self.action_dim = action_dim
         self.world_model = WorldModel(obs_space, action_dim, c.world_model).to(self.device)
+        if c.compile:
+            rssm = self.world_model.rssm
+            rssm.observe = torch.compile(rssm.observe, dynamic=False)
         self.behavior = Behavior(self.world_model.rssm.feat_dim, action_dim, c.behavior).to(
             self.device
         )
