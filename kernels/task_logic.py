@@ -10,7 +10,7 @@ object positions [N, 2] float32, flags and counters int32.
 
 from dataclasses import dataclass
 
-from .backend import ti
+from .backend import params_arg, ti
 from .constants import (
     TOUCH_OBJECT_TABLE,
     TOUCH_VEHICLE_ROOM,
@@ -81,6 +81,29 @@ def _xy_distance(ax, ay, bx, by):
     return ti.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
 
 
+@ti.func
+def _against_goal(
+    state: ti.template(),
+    goal_xy: ti.template(),
+    prev_xy: ti.template(),
+    i_b,
+    p: params_arg(TaskParams),
+):
+    """What both kernels start from for env i_b: the vehicle's (pos, vel, omega) and rotation,
+    the manipulator point p_m and the object's position (W), the object's xy in float32, the
+    goal's xy, d_og^xy and its decrease since the previous step (prev_xy)."""
+    pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
+    pos_o = _position(state, i_b, 1)
+    rot = quat_to_mat(quat_v)
+    p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
+    ox = ti.cast(pos_o[0], ti.f32)
+    oy = ti.cast(pos_o[1], ti.f32)
+    gx, gy = goal_xy[i_b, 0], goal_xy[i_b, 1]
+    d_og = _xy_distance(ox, oy, gx, gy)
+    delta = _xy_distance(prev_xy[i_b, 0], prev_xy[i_b, 1], gx, gy) - d_og
+    return pos_v, vel_v, omega_v, rot, p_m, pos_o, ox, oy, gx, gy, d_og, delta
+
+
 @ti.kernel
 def rewards_and_endings(
     state: ti.types.ndarray(),
@@ -101,17 +124,11 @@ def rewards_and_endings(
     before switching), the end cause [N] (index into task.END_CAUSES, 0 while running) and the
     counters [N, 3] (episode step, vehicle contact steps, cube-off-table steps) updated in place."""
     for i_b in range(state.shape[0]):
-        pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
-        pos_o = _position(state, i_b, 1)
-        rot = quat_to_mat(quat_v)
-        p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
-        ox = ti.cast(pos_o[0], ti.f32)
-        oy = ti.cast(pos_o[1], ti.f32)
+        pos_v, _vel, _omega, rot, p_m, pos_o, ox, oy, _gx, _gy, d_og, delta = _against_goal(
+            state, goal_xy, prev_object_xy, i_b, p
+        )
         object_xy[i_b, 0] = ox
         object_xy[i_b, 1] = oy
-        gx, gy = goal_xy[i_b, 0], goal_xy[i_b, 1]
-        d_og = _xy_distance(ox, oy, gx, gy)
-        delta = _xy_distance(prev_object_xy[i_b, 0], prev_object_xy[i_b, 1], gx, gy) - d_og
         is_live = live[i_b] != 0
         d_mo_xy = _xy_distance(p_m[0], p_m[1], pos_o[0], pos_o[1])
         d_mo_z = ti.abs(p_m[2] - pos_o[2])
@@ -178,17 +195,12 @@ def observation(
     """The state vector [N, 16] float32 (docs/spec.md section 5: roll, pitch, v_B, w_B, d_mo,
     u_mo, d_og^xy, delta d_og^xy (0 where `first`), u_mg^xy) against the goals (goal_xy, goal_z)."""
     for i_b in range(state.shape[0]):
-        pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
-        pos_o = _position(state, i_b, 1)
-        rot = quat_to_mat(quat_v)
-        p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
-        ox = ti.cast(pos_o[0], ti.f32)
-        oy = ti.cast(pos_o[1], ti.f32)
-        gx, gy = goal_xy[i_b, 0], goal_xy[i_b, 1]
-        d_og = _xy_distance(ox, oy, gx, gy)
+        _pos, vel_v, omega_v, rot, p_m, pos_o, _ox, _oy, gx, gy, d_og, moved = _against_goal(
+            state, goal_xy, prev_object_xy, i_b, p
+        )
         delta = ti.cast(0.0, ti.f32)
         if first[i_b] == 0:
-            delta = _xy_distance(prev_object_xy[i_b, 0], prev_object_xy[i_b, 1], gx, gy) - d_og
+            delta = moved
         roll = ti.atan2(rot[2, 1], rot[2, 2])
         pitch = ti.atan2(-rot[2, 0], ti.sqrt(rot[2, 1] ** 2 + rot[2, 2] ** 2))
         to_obj = pos_o - p_m
