@@ -59,6 +59,47 @@ def write_sweep(out_dir: Path, cells: list[dict], config: dict) -> dict[str, Pat
     return paths
 
 
+FIGURE_KEYS = ("task", "friction", "completions_mean", "completions_std")
+
+
+def result_cells(path: Path, label: str | None = None) -> tuple[list[dict], float]:
+    """The rows of a saved `aerialpush eval --out` or `sweep` JSON as figure cells, and their
+    episode length (s). A sweep's rows keep their policy names (prefixed by `label` when given);
+    an evaluation's rows are named `label`, else the evaluated policy. ValueError naming what is
+    wrong with the file."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a readable JSON file ({e})") from None
+    rows = data.get("results") if isinstance(data, dict) else None
+    if not isinstance(rows, list) or not rows:
+        raise ValueError(f"{path}: no 'results' rows (not an eval or sweep JSON)")
+    config = data.get("config") if isinstance(data.get("config"), dict) else {}
+    cells = []
+    for k, row in enumerate(rows):
+        missing = [key for key in FIGURE_KEYS if not isinstance(row, dict) or key not in row]
+        if missing:
+            raise ValueError(f"{path}: row {k} lacks {', '.join(missing)}")
+        values = [row[key] for key in FIGURE_KEYS[1:]]
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+            raise ValueError(f"{path}: row {k} has a non-numeric or non-finite value")
+        if "policy" in row:
+            name = f"{label}: {row['policy']}" if label else str(row["policy"])
+        else:
+            name = label or str(config.get("policy", Path(path).stem))
+        cells.append({key: row[key] for key in FIGURE_KEYS} | {"policy": name})
+    return cells, float(config.get("seconds", 100.0))
+
+
+def write_figure(out: Path, cells: list[dict], seconds: float) -> Path:
+    """The paper's figure (sweep.png's layout) of `cells` (rows with policy, task, friction,
+    completions_mean and completions_std) as a PNG at `out`."""
+    write_atomic(out, _figure_png(cells, seconds))
+    return out
+
+
 def _figure_png(cells: list[dict], seconds: float) -> bytes:
     tasks = list(dict.fromkeys(c["task"] for c in cells))
     policies = list(dict.fromkeys(c["policy"] for c in cells))

@@ -123,6 +123,72 @@ def test_friction_range_is_inclusive():
     assert parse_friction_spec("0.3") == (0.3,)
 
 
+def _result_file(path, rows, policy=None):
+    config = {"seconds": 100.0} | ({"policy": policy} if policy else {})
+    path.write_text(json.dumps({"results": rows, "config": config}))
+    return path
+
+
+def _row(task, mu, mean, **extra):
+    return {"task": task, "friction": mu, "completions_mean": mean, "completions_std": 0.5} | extra
+
+
+def test_figure_draws_saved_evaluations_and_sweeps_as_named_series(tmp_path):
+    from aerialpush.sweep import result_cells
+
+    rows = [_row(t, mu, 1.0 + mu) for t in ("alternating", "random") for mu in (0.2, 0.4)]
+    seed0 = _result_file(tmp_path / "s0.json", rows, policy="runs/a")
+    seed1 = _result_file(tmp_path / "s1.json", rows, policy="runs/b")
+    sweep_rows = [r | {"policy": p} for r in rows for p in ("scripted", "random")]
+    sweep = _result_file(tmp_path / "sweep.json", sweep_rows)
+    out = tmp_path / "figure.png"
+    args = ["figure", f"{seed0}=DreamerV3 seed 0", str(seed1), str(sweep), "--out", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "16 cells" in result.output  # 4 + 4 + 2 policies x 4
+    image = cv2.imread(str(out))
+    assert image is not None and image.shape[1] > image.shape[0] > 200  # two panels
+    names = {c["policy"] for c in result_cells(seed0, "DreamerV3 seed 0")[0]}
+    assert names == {"DreamerV3 seed 0"}
+    assert {c["policy"] for c in result_cells(seed1)[0]} == {"runs/b"}
+    assert {c["policy"] for c in result_cells(sweep)[0]} == {"scripted", "random"}
+    assert {c["policy"] for c in result_cells(sweep, "day 2")[0]} == {
+        "day 2: scripted",
+        "day 2: random",
+    }
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (None, "no such file"),
+        ("{not json", "not a readable JSON"),
+        ('{"results": []}', "no 'results' rows"),
+        ('{"results": [{"task": "random", "friction": 0.2}]}', "lacks completions_mean"),
+        (
+            '{"results": [{"task": "random", "friction": 0.2, "completions_mean": NaN, '
+            '"completions_std": 0}]}',
+            "non-finite",
+        ),
+    ],
+)
+def test_figure_rejects_bad_files_in_one_line(tmp_path, content, message):
+    path = tmp_path / "result.json"
+    if content is not None:
+        path.write_text(content)
+    result = runner.invoke(app, ["figure", str(path), "--out", str(tmp_path / "f.png")])
+    _assert_usage_error(result, message)
+    assert not (tmp_path / "f.png").exists()
+
+
+def test_figure_rejects_episodes_of_different_lengths(tmp_path):
+    a = _result_file(tmp_path / "a.json", [_row("random", 0.2, 1.0)])
+    b = tmp_path / "b.json"
+    b.write_text(json.dumps({"results": [_row("random", 0.2, 1.0)], "config": {"seconds": 30}}))
+    result = runner.invoke(app, ["figure", str(a), str(b), "--out", str(tmp_path / "f.png")])
+    _assert_usage_error(result, "differ in length")
+
+
 def test_render_writes_a_video_that_reads_back(tmp_path):
     out = tmp_path / "episode.mp4"
     result = runner.invoke(
