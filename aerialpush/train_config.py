@@ -95,6 +95,23 @@ def model_size_block(deter: int, hidden: int, groups: int, classes: int, units: 
 # the point-mass test env; see docs/agent.md).
 FAST_LR = ("agent.model_lr=3e-4", "agent.actor_lr=1e-4", "agent.critic_lr=3e-4")
 
+# the CPU default: state only, a size-1m-class model, imagination from the last 16
+# states of each sequence (4x cheaper than from all 64), terminations treated like time
+# limits (with them, the first 15 minutes of training converged on crashing at once)
+PRESET_CPU: tuple[str, ...] = (
+    "env.num_envs=16",
+    "env.depth=false",
+    *model_size_block(256, 128, 32, 4, 128, 16),
+    "agent.behavior.horizon=15",
+    "agent.behavior.imagine_starts=16",
+    "agent.world_model.learn_terminations=false",
+    *FAST_LR,
+    "hours=2.0",
+    # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md
+    # it completed goals, the same run seeded with 64,000 scripted steps did not
+    "eval_every=50000",
+)
+
 # Presets are named blocks of `--set` overrides on the TrainConfig defaults, applied in order
 # (a preset reads as its list; `aerialpush train --set ...` appends to it).
 PRESET_BLOCKS: dict[str, tuple[str, ...]] = {
@@ -119,21 +136,16 @@ PRESET_BLOCKS: dict[str, tuple[str, ...]] = {
         "eval_frictions=[0.4]",
         "checkpoint_every=60.0",
     ),
-    # the CPU default: state only, a size-1m-class model, imagination from the last 16
-    # states of each sequence (4x cheaper than from all 64), terminations treated like time
-    # limits (with them, the first 15 minutes of training converged on crashing at once)
-    "cpu": (
-        "env.num_envs=16",
-        "env.depth=false",
-        *model_size_block(256, 128, 32, 4, 128, 16),
-        "agent.behavior.horizon=15",
-        "agent.behavior.imagine_starts=16",
-        "agent.world_model.learn_terminations=false",
-        *FAST_LR,
-        "hours=2.0",
-        # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md
-        # it completed goals, the same run seeded with 64,000 scripted steps did not
-        "eval_every=50000",
+    "cpu": PRESET_CPU,
+    # the paper's inputs on a CPU: the `cpu` preset with 64x64 depth images beside the state;
+    # replay of 500,000 env steps (~8.2 kB each with the depth image in float16: ~4.1 GB in
+    # memory and as much in the saved copy, within the 2-core machine's 24 GiB; a 4-hour run
+    # collects fewer)
+    "cpu-depth": (
+        *PRESET_CPU,
+        "env.depth=true",
+        "env.depth_size=64",
+        "replay_capacity=500000",
     ),
     # the paper's scale for a GPU: 32 envs with 64x64 depth, a size-12m-class model, bfloat16
     # compute as the reference
@@ -198,5 +210,10 @@ def preset(name: str, algo: str = "dreamer") -> TrainConfig:
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}; choose one of {', '.join(ALGOS)}")
     if algo == "ppo":
+        if name not in PPO_BLOCKS:
+            raise ValueError(
+                f"preset {name!r} has no PPO variant (PPO is state only); choose one of "
+                f"{', '.join(PPO_BLOCKS)}"
+            )
         return apply_overrides(PRESETS[name], PPO_BLOCKS[name])
     return PRESETS[name]

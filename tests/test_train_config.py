@@ -15,6 +15,17 @@ def test_presets_round_trip_through_json(name):
     assert again == config
 
 
+def test_the_depth_preset_is_the_cpu_preset_with_the_papers_inputs():
+    cpu, depth = preset("cpu"), preset("cpu-depth")
+    assert depth.env.depth and depth.env.depth_size == 64
+    assert depth.agent == cpu.agent and depth.hours == cpu.hours
+    image_bytes = 2 * depth.env.depth_size**2  # float16 in the replay
+    # the replay and its saved copy within half of the 2-core machine's 24 GiB
+    assert 2 * depth.replay_capacity * image_bytes < 12 * 2**30
+    with pytest.raises(ValueError, match="no PPO variant"):
+        preset("cpu-depth", algo="ppo")
+
+
 def test_overrides_reach_nested_fields_with_their_types():
     config = apply_overrides(
         preset("debug"),
