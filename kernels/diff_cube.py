@@ -203,6 +203,27 @@ class CubeRollout:
         mass_t = law.tangent_mass(inv_mass, rx1, ang1, zero, zero, rx2, ang2, zero, zero)
         twist = inv_inertia @ n
         mass_twist = 1.0 / ti.max(n.dot(twist), 1e-12)
+        # the normal rows of every point slot, once for all sweeps (as ContactSet._prepare; the
+        # slots past `count` are computed and unused): their adjoints are then taken once, not
+        # once per sweep
+        rows = [
+            law.angular_row(inv_inertia, diff_topology.row(points, k) - pos, n)
+            for k in ti.static(range(MAX_POINTS))
+        ]
+        masses_n = [
+            1.0 / law.row_mass_inverse(inv_mass, rows[k][0], rows[k][1], zero, zero)
+            for k in ti.static(range(MAX_POINTS))
+        ]
+        biases = [
+            law.normal_bias(
+                depths[k],
+                self.p.solver.substep,
+                self.p.solver.baumgarte,
+                self.p.solver.penetration_slop,
+                self.p.solver.max_depenetration_speed,
+            )
+            for k in ti.static(range(MAX_POINTS))
+        ]
         lam_n = ti.Vector.zero(float, MAX_POINTS)
         lam_t = law.vec2(0.0, 0.0)
         lam_twist = 0.0
@@ -210,15 +231,8 @@ class CubeRollout:
             total = 0.0
             for k in ti.static(range(MAX_POINTS)):
                 if k < count:
-                    rx, ang = law.angular_row(inv_inertia, diff_topology.row(points, k) - pos, n)
-                    mass_n = 1.0 / law.row_mass_inverse(inv_mass, rx, ang, zero, zero)
-                    bias = law.normal_bias(
-                        depths[k],
-                        self.p.solver.substep,
-                        self.p.solver.baumgarte,
-                        self.p.solver.penetration_slop,
-                        self.p.solver.max_depenetration_speed,
-                    )
+                    rx, ang = rows[k]
+                    mass_n, bias = masses_n[k], biases[k]
                     v_n = n.dot(vel) + rx.dot(omega)
                     lam = ti.max(lam_n[k] + mass_n * (bias - v_n), 0.0)
                     d = lam - lam_n[k]
