@@ -57,7 +57,7 @@ def _parse_prefill(text: str) -> tuple[str, int]:
 
 @app.command()
 def train(
-    preset: str = typer.Option("cpu", help="debug | cpu | paper"),
+    preset: str = typer.Option("cpu", help="debug | cpu | cpu-depth | paper"),
     algo: str = typer.Option(None, help="dreamer (DreamerV3, the default) | ppo (state only)"),
     task: str = typer.Option(None, help="alternating | random (default: the preset's)"),
     envs: int = typer.Option(None, help="parallel envs (default: the preset's)"),
@@ -420,6 +420,34 @@ def curves(
         _fail(str(e))
     plot_runs(list(logdir), out)
     typer.echo(f"wrote {out}")
+
+
+@app.command()
+def figure(
+    results: list[str] = typer.Argument(
+        ..., help="eval or sweep JSON files (from --out), each as PATH or PATH=LABEL"
+    ),
+    out: Path = typer.Option(Path("sweep.png"), help="output PNG"),
+) -> None:
+    """The paper's figure (goals per episode vs friction, mean +- 1 std, one panel per task) from
+    saved evaluations and sweeps, one series per evaluated policy."""
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.sweep import result_cells, write_figure
+
+    cells, lengths = [], set()
+    try:
+        for item in results:
+            path, _, label = item.partition("=")
+            rows, seconds = result_cells(Path(path), label or None)
+            cells += rows
+            lengths.add(seconds)
+        if len(lengths) > 1:
+            raise ValueError(f"the files' episodes differ in length ({sorted(lengths)} s)")
+        check_writable(out)
+    except ValueError as e:
+        _fail(str(e))
+    write_figure(out, cells, lengths.pop())
+    typer.echo(f"wrote {out}: {len(cells)} cells")
 
 
 @app.command()
