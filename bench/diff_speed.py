@@ -2,12 +2,14 @@
 
 1 s (200 substeps of 5 ms) of N envs, float32: `--rollout cube`, cubes sliding under an external
 push (`rollout_cube`), or `--rollout push`, the vehicle pushing the cube with its arm at 0.3 m/s
-from the identify push's start (`rollout_push`). The backward pass reruns each checkpointed
-segment forward, then Taichi's reverse-mode kernels. Warm (the first call compiles and is reported
+from the identify push's start (`rollout_push`, checkpointed segments of `--segment` substeps,
+default the rollout's: its backward pass reruns every segment but the last, then Taichi's
+reverse-mode kernels). Warm (the first call compiles and is reported
 on its own). The field memory of the time-indexed state is reported (the process's peak RSS, too).
 Writes bench/results/diff_speed[_push].json.
 
     python bench/diff_speed.py [--rollout cube|push] [--envs 256] [--substeps 200] [--repeats 5]
+                               [--segment K]
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import torch
 
 import aerialpush as ap
 from aerialpush.diff import rollout_cube, rollout_push
+from aerialpush.diff.push import DEFAULT_SEGMENT
 from aerialpush.identify import PushProfile
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -36,6 +39,7 @@ def main() -> None:
     parser.add_argument("--substeps", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--rollout", choices=["cube", "push"], default="cube")
+    parser.add_argument("--segment", type=int, default=DEFAULT_SEGMENT, help="push: substeps")
     args = parser.parse_args()
     if args.rollout == "push":
         return measure_push(args)
@@ -70,14 +74,15 @@ def measure_push(args) -> None:
     mu = torch.full((n,), 0.3, requires_grad=True)
     command = torch.tensor([0.3, 0.0, 0.0, 0.0]).repeat(s, n, 1).requires_grad_(True)
     forward, backward = time_rollout(
-        lambda: rollout_push(start[:, 0], thrust, start[:, 1], command, mu),
+        lambda: rollout_push(start[:, 0], thrust, start[:, 1], command, mu, segment=args.segment),
         lambda traj: traj.object[-1, :, 0].sum(),
         args.repeats,
     )
     sim.command_velocity(command[0, :, :3].detach(), yaw_rate=torch.zeros(n))
     steps = time_simulator(sim, s, args.repeats)
-    # two bodies' 13 values and 4 rotor thrusts per substep and env, and their adjoints; f32
-    write(args, forward, backward, steps, 2 * (s + 1) * n * 30 * 4, "diff_speed_push.json")
+    # two bodies' 13 values and 4 rotor thrusts per field substep and env, and their adjoints; f32
+    field_substeps = min(s, args.segment) + 1
+    write(args, forward, backward, steps, 2 * field_substeps * n * 30 * 4, "diff_speed_push.json")
 
 
 def time_rollout(run, loss, repeats: int) -> tuple[list[float], list[float]]:
@@ -114,6 +119,7 @@ def write(args, forward, backward, steps, state_bytes: int, name: str) -> None:
         "rollout": args.rollout,
         "envs": n,
         "substeps": s,
+        "segment": args.segment if args.rollout == "push" else s,
         "forward_s": fwd,
         "backward_s": bwd,
         "backward_over_forward": bwd / fwd,

@@ -36,6 +36,10 @@ ARM_APPROACH = 160  # substeps of the approach (not checked): the arm ends up pu
 ARM_CHECKED = 40  # substeps checked: pushing throughout
 ARM_SPEED = 0.4  # m/s, the velocity set point along x
 ARM_MU = 0.3
+ARM_ENVS = 1 + 2 * DIRECTIONS  # the base point and both signs of each direction
+# substeps per checkpointed segment in the arm checks: the 40 checked substeps run as 16, 16, 8,
+# chained through checkpoints; every arm rollout uses the same (envs, segment), one compilation
+ARM_SEGMENT = 16
 SMOOTHING = 0.05  # the contact laws' temperature of the smoothed arm push
 
 
@@ -164,6 +168,14 @@ def flight(sim: SimConfig, hover_thrust: float, mode: str) -> dict:
     }
 
 
+def _push(vehicle, thrust, cube, command, mu, sim, assets, smoothing=0.0):
+    """`rollout_push` of ARM_ENVS envs in segments of ARM_SEGMENT substeps."""
+    return rollout_push(
+        vehicle, thrust, cube, command, mu, sim=sim, assets=assets, smoothing=smoothing,
+        segment=ARM_SEGMENT,
+    )  # fmt: skip
+
+
 def _arm_push_start(sim: SimConfig, assets, params):
     """The vehicle's and object's states (and rotor thrusts) after ARM_APPROACH substeps of the
     approach from the task's start: the arm pushes the object at ARM_SPEED."""
@@ -177,9 +189,13 @@ def _arm_push_start(sim: SimConfig, assets, params):
     command = torch.zeros(ARM_APPROACH, 1, 4, dtype=torch.float64)
     command[:, 0, 0] = ARM_SPEED * ramp
     mu = torch.tensor([ARM_MU], dtype=torch.float64)
+    n = ARM_ENVS  # the same envs as the checks (identical copies), so the same kernels
     with torch.no_grad():
-        traj = rollout_push(vehicle, thrust, cube, command, mu, sim=sim, assets=assets)
-    return traj.vehicle[-1], traj.rotor_thrust[-1], traj.object[-1]
+        traj = _push(
+            vehicle.expand(n, 13), thrust.expand(n, 4), cube.expand(n, 13),
+            command.expand(-1, n, -1), mu.expand(n), sim, assets,
+        )  # fmt: skip
+    return traj.vehicle[-1, :1], traj.rotor_thrust[-1, :1], traj.object[-1, :1]
 
 
 def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
@@ -204,10 +220,12 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     n = len(signs)
     for x in (command, mu, vehicle_state):
         x.requires_grad_(True)
-    traj = rollout_push(
-        vehicle_state, thrust.expand(n, 4), cube.expand(n, 13), command, mu, sim=sim,
-        assets=assets, smoothing=smoothing,
-    )  # fmt: skip
+
+    def push(command, mu, vehicle_state):
+        thrusts, cubes = thrust.expand(n, 4), cube.expand(n, 13)
+        return _push(vehicle_state, thrusts, cubes, command, mu, sim, assets, smoothing)
+
+    traj = push(command, mu, vehicle_state)
     objective = traj.object[-1, :, 0] + 0.3 * traj.object[-1, :, 1]
     objective[0].backward()
     fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]).detach() / (2 * EPS)
@@ -217,7 +235,20 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
         + (vehicle_state.grad[0][None] * d_vehicle).sum(1)
     )
     grads = (command.grad, mu.grad, vehicle_state.grad)
+    # The same gradients again, with another rollout of the same kernels run between the forward
+    # and the backward pass: the backward pass above found the last segment in the fields and
+    # did not rerun it; this one must rerun it.
+    inputs = [x.detach().clone().requires_grad_(True) for x in (command, mu, vehicle_state)]
+    again = push(*inputs)
+    with torch.no_grad():
+        push(inputs[0].detach() * 0.5, inputs[1].detach() + 0.1, inputs[2].detach())
+    (again.object[-1, 0, 0] + 0.3 * again.object[-1, 0, 1]).backward()
+    rerun_diff = max(
+        ((a.grad - g).abs().max() / g.abs().max().clamp_min(1e-300)).item()
+        for a, g in zip(inputs, grads, strict=True)
+    )
     return {
+        "rerun_rel_diff": rerun_diff,
         "object_moved": (traj.object[-1, 0, 0] - cube[0, 0]).item(),
         "grad_mu": mu.grad[0].item(),
         "grad_command_x_first": command.grad[0, 0, 0].item(),

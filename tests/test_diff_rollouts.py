@@ -161,8 +161,8 @@ def test_gradients_are_finite_over_random_rollouts_with_contacts():
 @pytest.mark.slow
 def test_arm_push_gradients_against_finite_differences():
     """The vehicle pushing the object with its arm (kernels/diff_push.py): the object's final
-    position against every substep's velocity command, the friction and the vehicle's velocity.
-    Slow: the reverse-mode kernels of the vehicle, the arm contact and the object compile in about
+    position against every substep's velocity command, the friction and the vehicle's velocity,
+    through checkpointed segments (16, 16, 8 substeps). Slow: the reverse-mode kernels of the vehicle, the arm contact and the object compile in about
     4 CPU minutes in float64 (259 s measured)."""
     run = subprocess.run(
         [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
@@ -178,6 +178,11 @@ def test_arm_push_gradients_against_finite_differences():
     assert push["finite"]
     assert push["rel_err_fd"] < 1e-6
     assert push["grad_mu"] < 0  # more friction, a shorter push
+    # the last segment rerun (another rollout ran in between) gives the same gradients
+    assert push["rerun_rel_diff"] < 1e-9
+    smoothed = json.loads(run.stdout.strip().splitlines()[-1])["arm_push_smoothed"]
+    assert smoothed["finite"] and smoothed["rel_err_fd"] < 1e-6
+    assert smoothed["object_moved"] > 0.003
 
 
 @pytest.mark.parametrize("smoothing", [-0.1, float("nan"), float("inf"), "0.1"])

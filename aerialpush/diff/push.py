@@ -2,7 +2,7 @@
 
 The forward pass runs `kernels.diff_push.PushRollout` segment by segment through the forward
 simulator's controller, motor, contact and rigid-body laws; `loss.backward()` reruns each segment
-and Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and gives the gradients
+but the last and runs Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and gives the gradients
 with respect to the initial states, the initial rotor thrusts, every substep's command and
 external force, the friction and the object's mass.
 """
@@ -21,7 +21,9 @@ from aerialpush.kernels import diff_push as kp
 from aerialpush.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
-DEFAULT_SEGMENT = 50  # substeps per checkpointed segment (0.25 s at the default 5 ms substep)
+# substeps per checkpointed segment (1 s at the default 5 ms substep; for 256 envs its fields
+# and their adjoints take ~65 MB): the backward pass reruns every segment but the last
+DEFAULT_SEGMENT = 200
 _kernels: dict[tuple, kp.PushRollout] = {}  # compiled per (N, K, params, bodies simulated)
 
 

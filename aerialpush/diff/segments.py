@@ -5,7 +5,9 @@ only the packed state at every substep (the returned trajectory, which is also t
 checkpoints); the backward pass reruns each segment forward from its first state, last segment
 first, and then Taichi's reverse-mode kernels through it. The time-indexed Taichi fields are
 therefore K + 1 substeps long whatever S is (memory bounded, and one compilation per (N, K)), at
-the price of one extra forward pass.
+the price of rerunning every segment but the last: the last one's fields still hold what the
+forward pass left there unless another rollout of the same kernels ran in between (a version
+count on the kernels object tells), so a rollout of S <= K substeps is not rerun at all.
 
 The kernels object (e.g. `kernels.diff_push.PushRollout`) provides `num_envs`, `segment`,
 `unsupported` (a per-env count of substeps outside what it differentiates) and the kernels
@@ -33,6 +35,12 @@ def _run_segment(kernels, states, inputs, params, start, steps, mode) -> int:
     return kernels.unsupported.to_torch()
 
 
+def _bump_version(kernels) -> int:
+    """Count a change of what the kernels' time-indexed fields hold; returns the new count."""
+    kernels.version = getattr(kernels, "version", 0) + 1
+    return kernels.version
+
+
 class SegmentedRollout(torch.autograd.Function):
     """(state [N, D], inputs [S, N, C], params [N, P]) -> states [S + 1, N, D]."""
 
@@ -53,6 +61,7 @@ class SegmentedRollout(torch.autograd.Function):
         ctx.save_for_backward(states, inputs, params)
         ctx.kernels = kernels
         ctx.mode = mode
+        ctx.version = _bump_version(kernels)  # the fields now hold this rollout's last segment
         return states
 
     @staticmethod
@@ -64,7 +73,9 @@ class SegmentedRollout(torch.autograd.Function):
         grad_params = torch.zeros_like(params)
         carry = torch.zeros_like(states[0])  # adjoint of the next segment's first state
         for start, steps in reversed(_segments(inputs.shape[0], kernels.segment)):
-            _run_segment(kernels, states, inputs, params, start, steps, mode)
+            if start + steps < inputs.shape[0] or kernels.version != ctx.version:
+                _run_segment(kernels, states, inputs, params, start, steps, mode)
+                _bump_version(kernels)  # the fields no longer hold the last segment
             seed = grad_states[start : start + steps + 1].clone()
             seed[0] = 0.0
             seed[steps] += carry
