@@ -13,6 +13,7 @@ import torch
 
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
+from aerialpush.diff.field_version import bump_version
 from aerialpush.kernels.constants import STATE_WIDTH
 from aerialpush.kernels.diff_cube import CubeRollout
 from aerialpush.runtime import init_taichi, torch_dtype
@@ -57,9 +58,8 @@ class _CubeRolloutFunction(torch.autograd.Function):
             kernels.num_substeps + 1, kernels.num_envs, STATE_WIDTH, dtype=state.dtype
         )
         kernels.trajectory(out, 0)
-        kernels.version = getattr(kernels, "version", 0) + 1
         ctx.kernels = kernels
-        ctx.version = kernels.version
+        ctx.version = bump_version(kernels)
         return out
 
     @staticmethod

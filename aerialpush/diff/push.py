@@ -2,9 +2,9 @@
 
 The forward pass runs `kernels.diff_push.PushRollout` segment by segment through the forward
 simulator's controller, motor, contact and rigid-body laws; `loss.backward()` reruns each segment
-but the last and runs Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and gives the gradients
-with respect to the initial states, the initial rotor thrusts, every substep's command and
-external force, the friction and the object's mass.
+but the last and runs Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and
+gives the gradients with respect to the initial states, the initial rotor thrusts, every
+substep's command and external force, the friction and the object's mass.
 """
 
 from __future__ import annotations

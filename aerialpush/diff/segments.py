@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import torch
 
+from aerialpush.diff.field_version import bump_version
+
 
 def _segments(num_substeps: int, segment: int) -> list[tuple[int, int]]:
     return [(j, min(segment, num_substeps - j)) for j in range(0, num_substeps, segment)]
@@ -33,12 +35,6 @@ def _run_segment(kernels, states, inputs, params, start, steps, mode) -> int:
         kernels.classify(t)
         kernels.substep(t, mode)
     return kernels.unsupported.to_torch()
-
-
-def _bump_version(kernels) -> int:
-    """Count a change of what the kernels' time-indexed fields hold; returns the new count."""
-    kernels.version = getattr(kernels, "version", 0) + 1
-    return kernels.version
 
 
 class SegmentedRollout(torch.autograd.Function):
@@ -61,7 +57,7 @@ class SegmentedRollout(torch.autograd.Function):
         ctx.save_for_backward(states, inputs, params)
         ctx.kernels = kernels
         ctx.mode = mode
-        ctx.version = _bump_version(kernels)  # the fields now hold this rollout's last segment
+        ctx.version = bump_version(kernels)  # the fields now hold this rollout's last segment
         return states
 
     @staticmethod
@@ -75,7 +71,7 @@ class SegmentedRollout(torch.autograd.Function):
         for start, steps in reversed(_segments(inputs.shape[0], kernels.segment)):
             if start + steps < inputs.shape[0] or kernels.version != ctx.version:
                 _run_segment(kernels, states, inputs, params, start, steps, mode)
-                _bump_version(kernels)  # the fields no longer hold the last segment
+                bump_version(kernels)  # the fields no longer hold the last segment
             seed = grad_states[start : start + steps + 1].clone()
             seed[0] = 0.0
             seed[steps] += carry

@@ -12,6 +12,7 @@ import torch
 
 from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
+from aerialpush.diff.field_version import bump_version
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.diff_vehicle import VehicleRollout
 from aerialpush.kernels.world import World
@@ -62,8 +63,7 @@ class _VehicleRolloutFunction(torch.autograd.Function):
         states = torch.empty(s + 1, n, kc.STATE_WIDTH, dtype=state.dtype)
         thrusts = torch.empty(s + 1, n, 4, dtype=state.dtype)
         kernels.trajectory(states, thrusts, 0)
-        kernels.version = getattr(kernels, "version", 0) + 1
-        ctx.kernels, ctx.version, ctx.mode = kernels, kernels.version, mode
+        ctx.kernels, ctx.version, ctx.mode = kernels, bump_version(kernels), mode
         return states, thrusts
 
     @staticmethod
