@@ -41,6 +41,7 @@ MODULE_LAYER = {
     "aerialpush.diff.vehicle": "simulator",
     "aerialpush.diff.push": "simulator",
     "aerialpush.diff.segments": "simulator",
+    "aerialpush.diff.field_version": "simulator",
     "aerialpush.task": "task",
     "aerialpush.env": "task",
     "aerialpush.gym_vector": "task",
