@@ -127,3 +127,25 @@ def test_the_fit_plot_is_a_png_of_the_observed_and_fitted_cube(tmp_path):
     plot_fit(observation, result, out, truth=0.3)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically, no temporary left
+
+
+@pytest.mark.slow
+def test_identify_recovers_a_simulated_friction_and_start_yaw(tmp_path):
+    """`aerialpush identify --simulate 0.4 --noise 0.001` end to end, in its own process (the fit
+    runs in float64, fixed per process). Slow: a cold kernel cache compiles the reverse-mode push
+    kernels (214 s measured)."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "fit.json"
+    cmd = [sys.executable, "-m", "aerialpush.cli", "identify", "--simulate", "0.4"]
+    cmd += ["--noise", "0.001", "--seed", "3", "--out", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=1800)
+    payload = json.loads(out.read_text())
+    result = payload["result"]
+    assert abs(payload["friction"] - 0.4) < 0.02  # the issue's accuracy at 1 mm
+    assert abs(payload["friction"] - 0.4) < 5 * result["friction_sigma"]
+    assert 0 < result["friction_sigma"] < 0.005
+    assert abs(result["start_yaw"]) < 0.01  # rad: fitted towards the true 0
+    assert 0.0005 < result["noise_estimate"] < 0.0015  # m: the 1 mm noise, from the residuals

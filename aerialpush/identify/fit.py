@@ -28,8 +28,19 @@ class IdentifyConfig:
     mass_guess: float = 0.0  # kg, the starting mass; 0: the assets' mass
     iterations: int = 12  # quasi-Newton iterations, one rollout and its backward pass each
     max_step: float = 0.5  # the largest step in log friction (and log mass) per iteration
-    tolerance: float = 1e-3  # stop when the best fit's step in log friction is below this
-    jacobian_step: float = 1e-4  # relative step of the uncertainty's central differences
+    tolerance: float = 1e-3  # stop when the best fit's step in log friction (and log mass) is
+    # below this, and its step in start yaw below yaw_tolerance
+    yaw_tolerance: float = 1e-3  # rad: a start-yaw error e biased the friction by ~1.6 e^2 at
+    # mu 0.3 (even in e: the push is mirror-symmetric), 2e-6 at 1e-3 rad, far below the 1 mm
+    # noise's sigma (~2e-4)
+    jacobian_step: float = 1e-4  # relative step of the uncertainty's first central differences
+    # the uncertainty's second pass: central differences over +- this many first-pass sigmas, a
+    # secant across the small jumps that contact events put into the trajectory (0: one pass)
+    secant_sigmas: float = 2.0
+    # fit the cube's start yaw with the friction (from the median of the first REST_SECONDS):
+    # the push is mirror-symmetric about yaw 0, so a start-yaw error biases the friction by its
+    # square: the median's error alone (~0.008 rad at 1 mm noise) biased mu 0.3 by +1.2e-4
+    fit_start_yaw: bool = True
     yaw_length: float = 0.05  # m per rad: the yaw error's weight (the cube's half edge)
     min_displacement: float = 0.002  # m: a cube that moves less leaves the friction unidentifiable
     sim: SimConfig = SimConfig(precision="f64", cpu_threads=1)
@@ -42,8 +53,12 @@ class IdentifyConfig:
             raise ValueError(f"at most {BATCH} guesses, got {len(self.guesses)}")
         if self.iterations < 1 or not self.max_step > 0 or not self.tolerance > 0:
             raise ValueError("iterations >= 1, max_step > 0 and tolerance > 0 needed")
+        if not self.yaw_tolerance > 0:
+            raise ValueError(f"yaw_tolerance must be > 0 rad, got {self.yaw_tolerance!r}")
         if not 0 < self.jacobian_step < 0.5:
             raise ValueError(f"jacobian_step must be in (0, 0.5), got {self.jacobian_step!r}")
+        if not 0 <= self.secant_sigmas <= 10:
+            raise ValueError(f"secant_sigmas must be in [0, 10], got {self.secant_sigmas!r}")
         if self.mass_guess < 0 or self.yaw_length <= 0 or self.min_displacement < 0:
             raise ValueError("mass_guess >= 0, yaw_length > 0 and min_displacement >= 0 needed")
 
@@ -56,6 +71,7 @@ class IdentifyResult:
     friction_sigma: float  # 1-sigma (Gauss-Newton curvature, noise from the residuals)
     mass: float  # kg (the assets' mass unless estimated)
     mass_sigma: float | None  # None unless estimate_mass
+    start_yaw: float  # rad, the cube's start yaw (fitted unless fit_start_yaw is off)
     rms_error: float  # m, root mean square of the fit's position residuals
     noise_estimate: float  # m, the residuals' standard deviation per coordinate
     seconds: float  # wall time of the fit, including the uncertainty's rollouts
@@ -71,7 +87,9 @@ class IdentifyResult:
 
 
 BATCH = 9  # envs of every rollout (padded): one compilation serves the fit, its uncertainty
-# (1 + 2 x 4 rows) and the simulation
+# (1 + 2 x 3 rows) and the simulation
+YAW_UNIT = 0.1  # rad per unit of the fit's start-yaw coordinate: the largest step moves the
+# yaw by max_step x 0.1 rad
 
 
 class PushModel:
@@ -98,23 +116,29 @@ class PushModel:
         at_rest = observation.time <= observation.time[0] + REST_SECONDS
         self.start_yaw = float(observation.cube[at_rest, 2].median())
 
-    def predict(self, friction, mass, start_xy) -> tuple[torch.Tensor, torch.Tensor]:
-        """[G] friction, [G] kg, [G, 2] m -> ([G, T, 3] the cube's x, y, yaw at the samples,
-        [G] bool: the rollout met a contact it does not simulate, e.g. the cube off the table's
-        edge). G <= BATCH; the rollout's batch is padded to BATCH envs with copies of the first."""
+    def predict(
+        self, friction, mass, start_xy, start_yaw=None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """[G] friction, [G] kg, [G, 2] m, optional [G] rad (default: `self.start_yaw` for
+        all) -> ([G, T, 3] the cube's x, y, yaw at the samples, [G] bool: the rollout met a
+        contact it does not simulate, e.g. the cube off the table's edge). G <= BATCH; the
+        rollout's batch is padded to BATCH envs with copies of the first."""
         used = friction.shape[0]
         if used > BATCH:
             raise ValueError(f"at most {BATCH} envs per rollout, got {used}")
+        if start_yaw is None:
+            start_yaw = torch.full_like(friction, self.start_yaw)
         pad = [0] * (BATCH - used)
         friction = torch.cat([friction, friction[pad]])
         mass = torch.cat([mass, mass[pad]])
         start_xy = torch.cat([start_xy, start_xy[pad]])
+        start_yaw = torch.cat([start_yaw, start_yaw[pad]])
         g = BATCH
         cube = torch.zeros(g, 13, dtype=torch.float64)
         half = self.params.object_half[2]
         cube[:, 2] = self.assets.table_top_z + half
-        cube[:, 3] = math.cos(self.start_yaw / 2)
-        cube[:, 6] = math.sin(self.start_yaw / 2)
+        cube[:, 3] = torch.cos(start_yaw / 2)
+        cube[:, 6] = torch.sin(start_yaw / 2)
         cube = torch.cat([start_xy, cube[:, 2:]], 1)
         vehicle = self.config.profile.vehicle_start(
             self.params, start_xy, self.assets.vehicle_start[2]
@@ -151,15 +175,18 @@ class PushModel:
         out[:, :2] += error[:, :2].mean(0)
         return out
 
-    def evaluate(self, friction, mass) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """[G] friction, [G] kg -> ([G] loss m^2, [G, T, 3] prediction, [G] bool unsupported).
+    def evaluate(
+        self, friction, mass, start_yaw=None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """[G] friction, [G] kg, optional [G] rad start yaw -> ([G] loss m^2, [G, T, 3]
+        prediction, [G] bool unsupported).
 
         The loss is the mean squared residual plus UNSUPPORTED_PENALTY where the rollout met a
         contact it does not simulate (e.g. the cube off the table's edge): the line search then
         steps back."""
         g = friction.shape[0]
         start = self.observation.cube[:1, :2].expand(g, 2)
-        predicted, unsupported = self.predict(friction, mass, start)
+        predicted, unsupported = self.predict(friction, mass, start, start_yaw)
         loss = self.residuals(predicted).square().mean((1, 2))
         return loss + UNSUPPORTED_PENALTY * unsupported.to(loss.dtype), predicted, unsupported
 
@@ -197,35 +224,49 @@ def identify(
     began = time.perf_counter()
     model = PushModel(observation, config, assets)
     mass0 = config.mass_guess or model.params.object_mass
-    width = 2 if config.estimate_mass else 1
-    x = torch.zeros(len(config.guesses), width, dtype=torch.float64)
+    names = ["friction"] + ["mass"] * config.estimate_mass + ["yaw"] * config.fit_start_yaw
+    x = torch.zeros(len(config.guesses), len(names), dtype=torch.float64)
     x[:, 0] = torch.log(torch.tensor(config.guesses, dtype=torch.float64))
-    x[:, 1:] = math.log(mass0)
+    if config.estimate_mass:
+        x[:, 1] = math.log(mass0)
+    if config.fit_start_yaw:
+        x[:, -1] = model.start_yaw / YAW_UNIT
     rollouts = 0
+
+    def physical(point: torch.Tensor) -> dict[str, torch.Tensor]:
+        """[G, P] fit coordinates -> {friction, mass, yaw} [G] each."""
+        out = {"friction": torch.exp(point[:, 0])}
+        out["mass"] = torch.exp(point[:, 1]) if config.estimate_mass else None
+        out["yaw"] = point[:, -1] * YAW_UNIT if config.fit_start_yaw else None
+        if out["mass"] is None:
+            out["mass"] = torch.full_like(out["friction"], mass0)
+        return out
 
     def evaluate(point: torch.Tensor):
         nonlocal rollouts
         point = point.clone().requires_grad_(True)
-        friction = torch.exp(point[:, 0])
-        mass = torch.exp(point[:, 1]) if config.estimate_mass else torch.full_like(friction, mass0)
-        loss, _predicted, _unsupported = model.evaluate(friction, mass)
+        p = physical(point)
+        loss, _predicted, _unsupported = model.evaluate(p["friction"], p["mass"], p["yaw"])
         (loss.sum() * 1e6).backward()  # in mm^2: well scaled for the line search
         rollouts += 2  # a backward pass counted as one forward
         return loss.detach() * 1e6, point.grad
 
-    x, f = _batched_bfgs(evaluate, x, config)
+    tolerance = torch.full((len(names),), config.tolerance, dtype=torch.float64)
+    if config.fit_start_yaw:
+        tolerance[-1] = config.yaw_tolerance / YAW_UNIT
+    x, f = _batched_bfgs(evaluate, x, config, tolerance)
     best = int(torch.argmin(f))
-    friction = float(torch.exp(x[best, 0]))
-    mass = float(torch.exp(x[best, 1])) if config.estimate_mass else mass0
-    sigma, noise, fitted = _uncertainty(
-        model, friction, mass, config.estimate_mass, config.jacobian_step
-    )
-    rollouts += 1
+    estimate = {k: float(v[best]) for k, v in physical(x).items() if v is not None}
+    if not config.fit_start_yaw:
+        estimate["yaw"] = model.start_yaw
+    sigma, noise, fitted, passes = _uncertainty(model, estimate, names, config)
+    rollouts += passes
     return IdentifyResult(
-        friction=friction,
-        friction_sigma=sigma[0],
-        mass=mass,
-        mass_sigma=sigma[1] if config.estimate_mass else None,
+        friction=estimate["friction"],
+        friction_sigma=sigma["friction"],
+        mass=estimate["mass"],
+        mass_sigma=sigma["mass"] if config.estimate_mass else None,
+        start_yaw=estimate["yaw"],
         rms_error=float((observation.cube[:, :2] - fitted[:, :2]).square().mean().sqrt()),
         noise_estimate=noise,
         seconds=time.perf_counter() - began,
@@ -238,15 +279,17 @@ def identify(
     )
 
 
-def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig):
+def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig, tolerance: torch.Tensor):
     """Independent BFGS descents, one per row of x [G, P], from one batched evaluation per
     iteration (`evaluate(x)` -> (loss [G], gradient [G, P])): a row whose trial point fails the
-    Armijo condition keeps its point and shrinks its step. Returns (x, loss)."""
+    Armijo condition keeps its point and shrinks its step. Stops when the best row's accepted
+    step is below `tolerance` [P] in every coordinate. Returns (x, loss)."""
     g_count, width = x.shape
     eye = torch.eye(width, dtype=x.dtype)
     f, grad = evaluate(x)
-    scale = config.max_step / 10 / grad.abs().amax(1).clamp(min=1e-12)
-    inverse = eye.repeat(g_count, 1, 1) * scale[:, None, None]  # a first step of max_step / 10
+    # a diagonal first inverse Hessian: a first step of max_step / 10 in every coordinate
+    scale = config.max_step / 10 / grad.abs().clamp(min=1e-12)
+    inverse = torch.diag_embed(scale)
     alpha = torch.ones(g_count, dtype=x.dtype)
     for _ in range(config.iterations):
         direction = -(inverse @ grad[..., None])[..., 0]
@@ -267,42 +310,59 @@ def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig):
         grad = torch.where(accept[:, None], grad_new, grad)
         alpha = torch.where(accept, torch.ones_like(alpha), alpha * 0.3)
         best = int(torch.argmin(f))
-        if bool(accept[best]) and float(step[best, 0].abs()) < config.tolerance:
+        if bool(accept[best]) and bool((step[best].abs() < tolerance).all()):
             break
     return x, f
 
 
-def _uncertainty(
-    model: PushModel, friction: float, mass: float, with_mass: bool, step: float = 1e-4
-):
-    """1-sigma of (friction, mass) from cov = s^2 (J^T J)^-1, J the (start-translation removed)
-    residuals' Jacobian in (friction, [mass]) by central differences (one batched rollout), s^2
-    the residuals' variance with the translation's 2 dof counted. Returns (sigmas, s, fitted
-    [T, 3])."""
-    base = torch.tensor([friction, mass], dtype=torch.float64)
-    steps = torch.tensor([step * friction, step * mass], dtype=torch.float64)
-    names = [0, 1] if with_mass else [0]
-    rows = [base]
-    for i in names:
-        for sign in (1.0, -1.0):
-            row = base.clone()
-            row[i] += sign * steps[i]
-            rows.append(row)
-    theta = torch.stack(rows)
-    with torch.no_grad():
-        _loss, predicted, _unsupported = model.evaluate(theta[:, 0], theta[:, 1])
-    r = model.residuals(predicted)
-    columns = [
-        (r[1 + 2 * k] - r[2 + 2 * k]).flatten() / (2 * steps[i]) for k, i in enumerate(names)
-    ]
-    jac = torch.stack(columns, 1)
-    residual = r[0].flatten()
-    dof = max(residual.numel() - len(names) - 2, 1)
-    s2 = float(residual.square().sum()) / dof
-    cov = s2 * torch.linalg.pinv(jac.T @ jac)
-    sigma = cov.diagonal().clamp(min=0).sqrt().tolist()
-    sigmas = (sigma[0], sigma[1] if with_mass else 0.0)
-    return sigmas, math.sqrt(s2), model.fitted(predicted[0])
+def _uncertainty(model: PushModel, estimate: dict[str, float], names: list[str], config):
+    """1-sigma of the fitted parameters (`names` of friction, mass, yaw) from
+    cov = s^2 (J^T J)^-1, J the (start-translation removed) residuals' Jacobian by central
+    differences (one batched rollout per pass), s^2 the residuals' variance with the parameters'
+    and the translation's 2 dof counted.
+
+    The first pass steps each parameter by `config.jacobian_step` of its value (of 1 rad for
+    the yaw); contact events (onsets, stick/slip) put small jumps into the trajectory as a
+    function of the parameters, which such a local derivative can over- or under-weight. A
+    second pass (`config.secant_sigmas` > 0) therefore takes the differences over +- that many
+    first-pass sigmas: the secant across the range the estimate is uncertain over.
+    Returns ({name: sigma}, s, fitted [T, 3] at the estimate, passes)."""
+    order = ("friction", "mass", "yaw")
+    base = torch.tensor([estimate[k] for k in order], dtype=torch.float64)
+    steps = config.jacobian_step * torch.tensor(
+        [estimate["friction"], estimate["mass"], 1.0], dtype=torch.float64
+    )
+    index = [order.index(n) for n in names]
+    passes = 0
+    for _ in range(2 if config.secant_sigmas > 0 else 1):
+        rows = [base]
+        for i in index:
+            for sign in (1.0, -1.0):
+                row = base.clone()
+                row[i] += sign * steps[i]
+                rows.append(row)
+        theta = torch.stack(rows)
+        with torch.no_grad():
+            _loss, predicted, _unsupported = model.evaluate(theta[:, 0], theta[:, 1], theta[:, 2])
+        passes += 1
+        r = model.residuals(predicted)
+        columns = [
+            (r[1 + 2 * k] - r[2 + 2 * k]).flatten() / (2 * steps[i]) for k, i in enumerate(index)
+        ]
+        jac = torch.stack(columns, 1)
+        residual = r[0].flatten()
+        dof = max(residual.numel() - len(index) - 2, 1)
+        s2 = float(residual.square().sum()) / dof
+        cov = s2 * torch.linalg.pinv(jac.T @ jac)
+        sigma = cov.diagonal().clamp(min=0).sqrt()
+        for k, i in enumerate(index):
+            # the secant's half-width; kept inside the parameter's positive range
+            width = config.secant_sigmas * float(sigma[k])
+            limit = 0.5 * float(base[i]) if order[i] != "yaw" else math.inf
+            steps[i] = min(max(width, float(steps[i])), limit)
+    out = {n: float(sigma[k]) for k, n in enumerate(names)}
+    out.setdefault("mass", 0.0)
+    return out, math.sqrt(s2), model.fitted(predicted[0]), passes
 
 
 def simulate_observation(
