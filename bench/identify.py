@@ -5,9 +5,11 @@ Every method minimises the same loss (`PushModel.evaluate`: the cube's trajector
 start translation fitted in closed form) on the same simulated pushes (`simulate_observation`,
 the documented `PushProfile`), float64, one Taichi and one torch thread. Costs are counted in
 rollouts of the batch (a backward pass counted as one forward), in simulated env-seconds and in
-wall time. Writes bench/results/identify.json and identify.md.
+wall time. The grid and the golden section search the friction alone, the start yaw fixed at
+the median of the first samples; the gradient fit fits the start yaw too. Writes
+bench/results/NAME.json and NAME.md (NAME: --name, default identify).
 
-    python bench/identify.py [--frictions 0.05 0.2 ...] [--noise-mm 0 1 5] [--trials 20]
+    python bench/identify.py [--frictions 0.05 0.2 ...] [--noise-mm 0 1 5] [--trials 20] [--name N]
 """
 
 from __future__ import annotations
@@ -102,7 +104,8 @@ def main() -> None:
         "--frictions", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8]
     )
     parser.add_argument("--noise-mm", type=float, nargs="+", default=[0.0, 1.0, 5.0])
-    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--trials", type=int, default=20, help="coverage trials (0: none)")
+    parser.add_argument("--name", default="identify", help="stem of the result files")
     parser.add_argument("--skip-cold", action="store_true", help="skip the cold-start process")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -150,25 +153,30 @@ def main() -> None:
             )
     out["accuracy"] = rows
     coverage = {}
-    for noise_mm in (1.0, 5.0):
-        hits, errors = 0, []
+    for noise_mm in (1.0, 5.0) if args.trials > 0 else ():
+        hits, errors, sigmas, seconds = 0, [], [], []
         for k in range(args.trials):
             seen = simulate_observation(0.3, noise=noise_mm / 1000, seed=100 + k)
             r = identify(seen, config, assets)
             hits += abs(r.friction - 0.3) <= r.friction_sigma
             errors.append(r.friction - 0.3)
+            sigmas.append(r.friction_sigma)
+            seconds.append(r.seconds)
         coverage[str(noise_mm)] = {
             "trials": args.trials,
             "coverage_1sigma": hits / args.trials,
             "rms_error": math.sqrt(sum(e * e for e in errors) / len(errors)),
+            "mean_error": sum(errors) / len(errors),
+            "mean_sigma": sum(sigmas) / len(sigmas),
+            "mean_seconds": sum(seconds) / len(seconds),
         }
         print(f"coverage at {noise_mm:g} mm: {hits}/{args.trials}", flush=True)
     out["coverage_mu_0.3"] = coverage
     out["load_average_at_end"] = os.getloadavg()
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "identify.json").write_text(json.dumps(out, indent=1))
-    (RESULTS / "identify.md").write_text(_markdown(out))
-    print(f"wrote {RESULTS / 'identify.json'} and identify.md")
+    (RESULTS / f"{args.name}.json").write_text(json.dumps(out, indent=1))
+    (RESULTS / f"{args.name}.md").write_text(_markdown(out))
+    print(f"wrote {RESULTS / args.name}.json and .md")
 
 
 def _markdown(out: dict) -> str:
@@ -199,7 +207,9 @@ def _markdown(out: dict) -> str:
     for noise, c in out["coverage_mu_0.3"].items():
         lines.append(
             f"- mu 0.3, {noise} mm noise, {c['trials']} trials: the 1-sigma interval covers the "
-            f"truth in {100 * c['coverage_1sigma']:.0f} % (rms error {c['rms_error']:.5f})"
+            f"truth in {100 * c['coverage_1sigma']:.0f} % (rms error {c['rms_error']:.5f}, mean "
+            f"error {c['mean_error']:+.5f}, mean sigma {c['mean_sigma']:.5f}, mean "
+            f"{c['mean_seconds']:.1f} s per fit)"
         )
     if "cli_seconds" in out:
         s = out["cli_seconds"]
