@@ -37,6 +37,9 @@ class IdentifyConfig:
     # the uncertainty's second pass: central differences over +- this many first-pass sigmas, a
     # secant across the small jumps that contact events put into the trajectory (0: one pass)
     secant_sigmas: float = 2.0
+    # every descent's first inverse Hessian in log friction from the batch: the secant of the
+    # gradient across the two starts that bracket the minimum (else a first step of max_step/10)
+    bracket_start: bool = True
     # fit the cube's start yaw with the friction (from the median of the first REST_SECONDS):
     # the push is mirror-symmetric about yaw 0, so a start-yaw error biases the friction by its
     # square: the median's error alone (~0.008 rad at 1 mm noise) biased mu 0.3 by +1.2e-4
@@ -259,7 +262,7 @@ def identify(
     estimate = {k: float(v[best]) for k, v in physical(x).items() if v is not None}
     if not config.fit_start_yaw:
         estimate["yaw"] = model.start_yaw
-    sigma, noise, fitted, passes = _uncertainty(model, estimate, names, config)
+    estimate, sigma, noise, fitted, passes = _uncertainty(model, estimate, names, config)
     rollouts += passes
     return IdentifyResult(
         friction=estimate["friction"],
@@ -290,6 +293,9 @@ def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig, tolerance: 
     # a diagonal first inverse Hessian: a first step of max_step / 10 in every coordinate
     scale = config.max_step / 10 / grad.abs().clamp(min=1e-12)
     inverse = torch.diag_embed(scale)
+    curvature = _bracket_curvature(x[:, 0], f, grad[:, 0]) if config.bracket_start else None
+    if curvature is not None:
+        inverse[:, 0, 0] = 1.0 / curvature
     alpha = torch.ones(g_count, dtype=x.dtype)
     for _ in range(config.iterations):
         direction = -(inverse @ grad[..., None])[..., 0]
@@ -315,54 +321,102 @@ def _batched_bfgs(evaluate, x: torch.Tensor, config: IdentifyConfig, tolerance: 
     return x, f
 
 
+def _bracket_curvature(coord: torch.Tensor, loss: torch.Tensor, slope: torch.Tensor):
+    """The curvature of the loss in one coordinate where its minimum lies, from the starts of a
+    batch: the secant of the slope across neighbouring starts (in `coord`) between which the
+    slope turns from negative to positive, the bracket with the lowest loss at either end.
+    Returns None when no neighbours bracket a minimum."""
+    order = torch.argsort(coord)
+    c, f, g = coord[order], loss[order], slope[order]
+    best, curvature = math.inf, None
+    for i in range(len(c) - 1):
+        if g[i] < 0 <= g[i + 1] and c[i + 1] > c[i]:
+            low = float(torch.minimum(f[i], f[i + 1]))
+            if low < best:
+                best, curvature = low, float((g[i + 1] - g[i]) / (c[i + 1] - c[i]))
+    return curvature
+
+
 def _uncertainty(model: PushModel, estimate: dict[str, float], names: list[str], config):
-    """1-sigma of the fitted parameters (`names` of friction, mass, yaw) from
+    """The 1-sigma of the fitted parameters (`names` of friction, mass, yaw), and the friction
+    moved to the lowest loss near the descent's end.
+
     cov = s^2 (J^T J)^-1, J the (start-translation removed) residuals' Jacobian by central
     differences (one batched rollout per pass), s^2 the residuals' variance with the parameters'
-    and the translation's 2 dof counted.
+    and the translation's 2 dof counted. The first pass steps each parameter by
+    `config.jacobian_step` of its value (of 1 rad for the yaw). Contact events (onsets,
+    stick/slip) put jumps into the loss as a function of the parameters, of the size of the
+    1 mm noise's sigma and, at high friction, larger, with local minima between them; so then:
 
-    The first pass steps each parameter by `config.jacobian_step` of its value (of 1 rad for
-    the yaw); contact events (onsets, stick/slip) put small jumps into the trajectory as a
-    function of the parameters, which such a local derivative can over- or under-weight. A
-    second pass (`config.secant_sigmas` > 0) therefore takes the differences over +- that many
-    first-pass sigmas: the secant across the range the estimate is uncertain over.
-    Returns ({name: sigma}, s, fitted [T, 3] at the estimate, passes)."""
+    - a profile of the loss over the friction at +- PROFILE_SIGMAS first-pass sigmas (one
+      batched rollout, the other parameters fixed) moves the friction to its lowest point;
+    - a second pass (`config.secant_sigmas` > 0) takes the differences over +- that many
+      first-pass sigmas: the secant across the jumps;
+    - the friction's sigma is at least the half-width of the profile's points within a
+      likelihood ratio of 1 sigma (n (L - L_min) / s^2 <= 1): the interval spans minima that
+      the data do not tell apart.
+
+    Returns (estimate, {name: sigma}, s, fitted [T, 3] at the estimate, rollouts)."""
     order = ("friction", "mass", "yaw")
     base = torch.tensor([estimate[k] for k in order], dtype=torch.float64)
     steps = config.jacobian_step * torch.tensor(
         [estimate["friction"], estimate["mass"], 1.0], dtype=torch.float64
     )
     index = [order.index(n) for n in names]
-    passes = 0
-    for _ in range(2 if config.secant_sigmas > 0 else 1):
-        rows = [base]
-        for i in index:
-            for sign in (1.0, -1.0):
-                row = base.clone()
-                row[i] += sign * steps[i]
-                rows.append(row)
-        theta = torch.stack(rows)
+    sigma, s2, predicted = _jacobian_pass(model, base, steps, index)
+    rollouts, spread = 1, 0.0
+    if config.secant_sigmas > 0:
+        offsets = torch.linspace(-PROFILE_SIGMAS, PROFILE_SIGMAS, BATCH, dtype=torch.float64)
+        frictions = (base[0] + float(sigma[0]) * offsets).clamp(min=0.5 * float(base[0]))
         with torch.no_grad():
-            _loss, predicted, _unsupported = model.evaluate(theta[:, 0], theta[:, 1], theta[:, 2])
-        passes += 1
-        r = model.residuals(predicted)
-        columns = [
-            (r[1 + 2 * k] - r[2 + 2 * k]).flatten() / (2 * steps[i]) for k, i in enumerate(index)
-        ]
-        jac = torch.stack(columns, 1)
-        residual = r[0].flatten()
-        dof = max(residual.numel() - len(index) - 2, 1)
-        s2 = float(residual.square().sum()) / dof
-        cov = s2 * torch.linalg.pinv(jac.T @ jac)
-        sigma = cov.diagonal().clamp(min=0).sqrt()
+            loss, _p, unsupported = model.evaluate(
+                frictions, torch.full_like(frictions, base[1]), torch.full_like(frictions, base[2])
+            )
+        rollouts += 1
+        loss = torch.where(unsupported, torch.full_like(loss, math.inf), loss)
+        base[0] = frictions[int(torch.argmin(loss))]
         for k, i in enumerate(index):
             # the secant's half-width; kept inside the parameter's positive range
             width = config.secant_sigmas * float(sigma[k])
             limit = 0.5 * float(base[i]) if order[i] != "yaw" else math.inf
             steps[i] = min(max(width, float(steps[i])), limit)
+        sigma, s2, predicted = _jacobian_pass(model, base, steps, index)
+        rollouts += 1
+        count = predicted.numel()  # the residuals the loss averages
+        within = count * (loss - loss.min()) / max(s2, 1e-30) <= 1.0
+        spread = float((frictions[within] - base[0]).abs().max())
     out = {n: float(sigma[k]) for k, n in enumerate(names)}
+    out["friction"] = max(out["friction"], spread)
     out.setdefault("mass", 0.0)
-    return out, math.sqrt(s2), model.fitted(predicted[0]), passes
+    estimate = dict(estimate, friction=float(base[0]))
+    return estimate, out, math.sqrt(s2), model.fitted(predicted), rollouts
+
+
+PROFILE_SIGMAS = 4.0  # the friction profile's half-width in first-pass sigmas (9 points)
+
+
+def _jacobian_pass(model: PushModel, base: torch.Tensor, steps: torch.Tensor, index: list[int]):
+    """One batched rollout: base [3] (friction, mass, yaw) and +- steps [3] in the parameters
+    `index` -> (sigmas [len(index)], s^2 m^2, the prediction at base [T, 3])."""
+    rows = [base]
+    for i in index:
+        for sign in (1.0, -1.0):
+            row = base.clone()
+            row[i] += sign * steps[i]
+            rows.append(row)
+    theta = torch.stack(rows)
+    with torch.no_grad():
+        _loss, predicted, _unsupported = model.evaluate(theta[:, 0], theta[:, 1], theta[:, 2])
+    r = model.residuals(predicted)
+    columns = [
+        (r[1 + 2 * k] - r[2 + 2 * k]).flatten() / (2 * steps[i]) for k, i in enumerate(index)
+    ]
+    jac = torch.stack(columns, 1)
+    residual = r[0].flatten()
+    dof = max(residual.numel() - len(index) - 2, 1)
+    s2 = float(residual.square().sum()) / dof
+    cov = s2 * torch.linalg.pinv(jac.T @ jac)
+    return cov.diagonal().clamp(min=0).sqrt(), s2, predicted[0]
 
 
 def simulate_observation(
