@@ -1,6 +1,6 @@
 """Friction (and mass) from an observed push: least squares on the cube's trajectory through the
-differentiable rollout, L-BFGS from several starting guesses batched as envs, and a 1-sigma
-uncertainty from the Gauss-Newton curvature of the loss."""
+differentiable rollout, BFGS from several starting guesses batched as envs, and a 1-sigma
+uncertainty from the Gauss-Newton curvature of the loss and a likelihood-ratio profile."""
 
 from __future__ import annotations
 
@@ -212,9 +212,11 @@ def identify(
 
     Least squares on the cube's trajectory: each guess in `config.guesses` is one env of every
     rollout and runs its own quasi-Newton descent (BFGS with a backtracking line search) in log
-    friction (and log mass), with the gradient from the differentiable rollout's backward pass;
-    the cube's start is fitted in closed form (`PushModel.residuals`); the guess with the lowest
-    loss wins. Raises ObservationError if the cube never moves by `config.min_displacement`.
+    friction, the cube's start yaw (`config.fit_start_yaw`) and log mass (`estimate_mass`), with
+    the gradient from the differentiable rollout's backward pass; the cube's start position is
+    fitted in closed form (`PushModel.residuals`); the guess with the lowest loss wins, and a
+    profile of the loss over the friction about it (`_uncertainty`) may move it to a lower
+    point. Raises ObservationError if the cube never moves by `config.min_displacement`.
     """
     config = config or IdentifyConfig()
     assets = assets or load_assets()
