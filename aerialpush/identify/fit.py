@@ -239,13 +239,16 @@ def identify(
     rollouts = 0
 
     def physical(point: torch.Tensor) -> dict[str, torch.Tensor]:
-        """[G, P] fit coordinates -> {friction, mass, yaw} [G] each."""
-        out = {"friction": torch.exp(point[:, 0])}
-        out["mass"] = torch.exp(point[:, 1]) if config.estimate_mass else None
-        out["yaw"] = point[:, -1] * YAW_UNIT if config.fit_start_yaw else None
-        if out["mass"] is None:
-            out["mass"] = torch.full_like(out["friction"], mass0)
-        return out
+        """[G, P] fit coordinates -> {friction, mass, yaw} [G] each (the unfitted ones fixed)."""
+        friction = torch.exp(point[:, 0])
+        fixed = torch.full_like
+        return {
+            "friction": friction,
+            "mass": torch.exp(point[:, 1]) if config.estimate_mass else fixed(friction, mass0),
+            "yaw": point[:, -1] * YAW_UNIT
+            if config.fit_start_yaw
+            else fixed(friction, model.start_yaw),
+        }
 
     def evaluate(point: torch.Tensor):
         nonlocal rollouts
@@ -261,9 +264,7 @@ def identify(
         tolerance[-1] = config.yaw_tolerance / YAW_UNIT
     x, f = _batched_bfgs(evaluate, x, config, tolerance)
     best = int(torch.argmin(f))
-    estimate = {k: float(v[best]) for k, v in physical(x).items() if v is not None}
-    if not config.fit_start_yaw:
-        estimate["yaw"] = model.start_yaw
+    estimate = {k: float(v[best]) for k, v in physical(x).items()}
     estimate, sigma, noise, fitted, passes = _uncertainty(model, estimate, names, config)
     rollouts += passes
     return IdentifyResult(
