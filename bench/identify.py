@@ -10,6 +10,7 @@ the median of the first samples; the gradient fit fits the start yaw too. Writes
 bench/results/NAME.json and NAME.md (NAME: --name, default identify).
 
     python bench/identify.py [--frictions 0.05 0.2 ...] [--noise-mm 0 1 5] [--trials 20] [--name N]
+                             [--skip-cold] [--first-fits]
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import torch
 
 from aerialpush.assets_io import load_assets
 from aerialpush.identify.fit import BATCH, IdentifyConfig, PushModel, identify, simulate_observation
+from aerialpush.identify.observation import load_observation, save_observation
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GRID_SPACING = 0.02
@@ -42,6 +44,33 @@ def _cli_seconds(cache: Path) -> float:
     began = time.perf_counter()
     subprocess.run([*command, "--noise", "0.001"], check=True, env=env, capture_output=True)
     return time.perf_counter() - began
+
+
+def _fit_file(path: Path) -> None:
+    """The fit of one observation file in this (fresh) process: prints its JSON summary."""
+    torch.set_num_threads(1)
+    r = identify(load_observation(path))
+    print(json.dumps({"friction": r.friction, "sigma": r.friction_sigma, "seconds": r.seconds}))
+
+
+def first_fits(frictions: list[float], noise: float) -> list[dict]:
+    """The first fit of a fresh process per friction, from an observation file (so that every
+    kernel is loaded inside the fit: the case of `aerialpush identify --observed FILE`), with
+    the kernel cache as this process left it (warm)."""
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        for mu in frictions:
+            path = Path(folder) / f"push_{mu:g}.npz"
+            save_observation(simulate_observation(mu, noise=noise, seed=1), path)
+            env = dict(os.environ, OMP_NUM_THREADS="1")
+            run = subprocess.run(
+                [sys.executable, __file__, "--fit-file", str(path)],
+                check=True, env=env, capture_output=True, text=True,
+            )  # fmt: skip
+            row = json.loads(run.stdout.strip().splitlines()[-1])
+            rows.append({"friction_true": mu, **row})
+            print(f"first fit of a process, mu {mu:g}: {row['seconds']:.1f} s", flush=True)
+    return rows
 
 
 def grid_search(model: PushModel, mass: float) -> dict:
@@ -107,7 +136,13 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=20, help="coverage trials (0: none)")
     parser.add_argument("--name", default="identify", help="stem of the result files")
     parser.add_argument("--skip-cold", action="store_true", help="skip the cold-start process")
+    parser.add_argument("--first-fits", action="store_true", help="also time each friction's fit "
+                        "in a fresh process, from a file (1 mm noise)")  # fmt: skip
+    parser.add_argument("--fit-file", type=Path, help=argparse.SUPPRESS)  # internal: one fit
     args = parser.parse_args()
+    if args.fit_file:
+        _fit_file(args.fit_file)
+        return
     torch.set_num_threads(1)
     out: dict = {
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
@@ -152,6 +187,8 @@ def main() -> None:
                 flush=True,
             )
     out["accuracy"] = rows
+    if args.first_fits:
+        out["first_fits_1mm"] = first_fits(args.frictions, 0.001)
     coverage = {}
     for noise_mm in (1.0, 5.0) if args.trials > 0 else ():
         hits, errors, sigmas, seconds = 0, [], [], []
@@ -210,6 +247,14 @@ def _markdown(out: dict) -> str:
             f"truth in {100 * c['coverage_1sigma']:.0f} % (rms error {c['rms_error']:.5f}, mean "
             f"error {c['mean_error']:+.5f}, mean sigma {c['mean_sigma']:.5f}, mean "
             f"{c['mean_seconds']:.1f} s per fit)"
+        )
+    if "first_fits_1mm" in out:
+        fits = ", ".join(
+            f"{r['seconds']:.1f} s (mu {r['friction_true']:g})" for r in out["first_fits_1mm"]
+        )
+        lines.append(
+            "- the first fit of a fresh process, the observation read from a file (1 mm noise, "
+            f"warm kernel cache: every kernel loaded inside the fit): {fits}"
         )
     if "cli_seconds" in out:
         s = out["cli_seconds"]

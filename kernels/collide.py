@@ -9,7 +9,7 @@ offset d: the solid is n . x <= d, the free side n . x >= d).
 """
 
 from .backend import ti
-from .geometry import mat3, vec3
+from .geometry import cross3, dot3, mat3, mat_t_vec, mat_vec, norm3, norm_sq3, vec3
 
 MAX_BOX_BOX = 8  # clipped incident face: a quad cut by four planes has at most 8 vertices
 FACE_PREFERENCE_REL = 0.98  # an axis must beat the best face axis by 2 % + 0.5 mm to replace it
@@ -67,7 +67,8 @@ def separating_axis(
     """The separating-axis test of two boxes: the axis of least penetration among the 6 face
     normals and 9 edge cross products, with a preference for face axes. Returns (separated: any
     axis separates by more than margin, kind: 0 face of a, 1 face of b, 2 edge-edge, i, j: the
-    axes' indices, axis: unit, pointing from a towards b, sep: the separation along it in m)."""
+    axes' indices, axis: unit, pointing from a towards b, sep: the separation along it in m).
+    Its loops are dynamic: for kernels that are not differentiated."""
     d = c_b - c_a
     best_sep = -1e9
     best_kind = -1  # 0: face of a, 1: face of b, 2: edge-edge
@@ -75,9 +76,10 @@ def separating_axis(
     best_j = 0
     best_axis = vec3(0.0, 0.0, 1.0)  # points from a towards b
     separated = False
-    for i in ti.static(range(3)):
+    # dynamic loops (not unrolled): the test is compiled once per call site, not 15 times
+    for i in range(3):
         axis = _col(rot_a, i)
-        proj = d.dot(axis)
+        proj = dot3(d, axis)
         sep = ti.abs(proj) - half_a[i] - _box_radius_on_axis(rot_b, half_b, axis)
         if sep > margin:
             separated = True
@@ -86,9 +88,9 @@ def separating_axis(
             best_kind = 0
             best_i = i
             best_axis = axis * (1.0 if proj >= 0.0 else -1.0)
-    for j in ti.static(range(3)):
+    for j in range(3):
         axis = _col(rot_b, j)
-        proj = d.dot(axis)
+        proj = dot3(d, axis)
         sep = ti.abs(proj) - half_b[j] - _box_radius_on_axis(rot_a, half_a, axis)
         if sep > margin:
             separated = True
@@ -98,29 +100,27 @@ def separating_axis(
             best_i = j
             best_axis = axis * (1.0 if proj >= 0.0 else -1.0)
     best_face_sep = best_sep
-    for i in ti.static(range(3)):
-        for j in ti.static(range(3)):
-            cross = _col(rot_a, i).cross(_col(rot_b, j))
-            length = cross.norm()
-            if length > 1e-4:
-                axis = cross / length
-                proj = d.dot(axis)
-                sep = (
-                    ti.abs(proj)
-                    - _box_radius_on_axis(rot_a, half_a, axis)
-                    - _box_radius_on_axis(rot_b, half_b, axis)
-                )
-                if sep > margin:
-                    separated = True
-                if (
-                    sep > FACE_PREFERENCE_REL * best_face_sep + FACE_PREFERENCE_ABS
-                    and sep > best_sep
-                ):
-                    best_sep = sep
-                    best_kind = 2
-                    best_i = i
-                    best_j = j
-                    best_axis = axis * (1.0 if proj >= 0.0 else -1.0)
+    for edges in range(9):
+        i = edges // 3
+        j = edges % 3
+        cross = cross3(_col(rot_a, i), _col(rot_b, j))
+        length = norm3(cross)
+        if length > 1e-4:
+            axis = cross / length
+            proj = dot3(d, axis)
+            sep = (
+                ti.abs(proj)
+                - _box_radius_on_axis(rot_a, half_a, axis)
+                - _box_radius_on_axis(rot_b, half_b, axis)
+            )
+            if sep > margin:
+                separated = True
+            if sep > FACE_PREFERENCE_REL * best_face_sep + FACE_PREFERENCE_ABS and sep > best_sep:
+                best_sep = sep
+                best_kind = 2
+                best_i = i
+                best_j = j
+                best_axis = axis * (1.0 if proj >= 0.0 else -1.0)
     return separated, best_kind, best_i, best_j, best_axis, best_sep
 
 
@@ -160,7 +160,7 @@ def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b
             inc_axis = 0
             inc_dot = 0.0
             for j in ti.static(range(3)):
-                dj = _col(rot_i, j).dot(n_ref)
+                dj = dot3(_col(rot_i, j), n_ref)
                 if ti.abs(dj) > ti.abs(inc_dot):
                     inc_axis = j
                     inc_dot = dj
@@ -173,9 +173,9 @@ def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b
                 s1 = 1.0 if k == 0 or k == 3 else -1.0
                 s2 = 1.0 if k < 2 else -1.0
                 rel = inc_centre + s1 * e1 + s2 * e2 - ref_centre
-                poly[k, 0] = rel.dot(ref_u)
-                poly[k, 1] = rel.dot(ref_v)
-                poly[k, 2] = rel.dot(n_ref)
+                poly[k, 0] = dot3(rel, ref_u)
+                poly[k, 1] = dot3(rel, ref_v)
+                poly[k, 2] = dot3(rel, n_ref)
             n_poly = 4
             hu = half_r[u_axis]
             hv = half_r[v_axis]
@@ -202,19 +202,19 @@ def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b
                 ak = _col(rot_a, k)
                 bk = _col(rot_b, k)
                 if k != best_i:
-                    p_a += ak * half_a[k] * (1.0 if ak.dot(best_axis) > 0.0 else -1.0)
+                    p_a += ak * half_a[k] * (1.0 if dot3(ak, best_axis) > 0.0 else -1.0)
                 if k != best_j:
-                    p_b += bk * half_b[k] * (-1.0 if bk.dot(best_axis) > 0.0 else 1.0)
+                    p_b += bk * half_b[k] * (-1.0 if dot3(bk, best_axis) > 0.0 else 1.0)
             dir_a = _col(rot_a, best_i)
             dir_b = _col(rot_b, best_j)
             w = p_a - p_b
-            b_ab = dir_a.dot(dir_b)
+            b_ab = dot3(dir_a, dir_b)
             denom = 1.0 - b_ab * b_ab
             s = 0.0
             t = 0.0
             if denom > 1e-8:
-                s = (b_ab * dir_b.dot(w) - dir_a.dot(w)) / denom
-                t = (dir_b.dot(w) - b_ab * dir_a.dot(w)) / denom
+                s = (b_ab * dot3(dir_b, w) - dot3(dir_a, w)) / denom
+                t = (dot3(dir_b, w) - b_ab * dot3(dir_a, w)) / denom
             s = ti.min(ti.max(s, -half_a[best_i]), half_a[best_i])
             t = ti.min(ti.max(t, -half_b[best_j]), half_b[best_j])
             p = 0.5 * (p_a + s * dir_a + p_b + t * dir_b)
@@ -228,7 +228,7 @@ def box_box(c_a: vec3, rot_a: mat3, half_a: vec3, c_b: vec3, rot_b: mat3, half_b
 @ti.func
 def _point_box_distance_sq(p_local: vec3, half: vec3):
     q = ti.min(ti.max(p_local, -half), half)
-    return (p_local - q).norm_sqr()
+    return norm_sq3(p_local - q)
 
 
 # capsule_box's kinds of contact and the sources of a face contact's segment parameters t
@@ -331,7 +331,7 @@ def capsule_box_topology(a_l: vec3, b_l: vec3, radius, half: vec3, margin):
                             t0, src0 = ti.min(ta, tb), low
                         if ti.max(ta, tb) < t1:
                             t1, src1 = ti.max(ta, tb), high
-            if t0 > t1 or ab.norm() < 1e-7:
+            if t0 > t1 or norm3(ab) < 1e-7:
                 t0, t1 = t_best, t_best
                 src0, src1 = T_BEST, T_BEST
             sources[0] = src0
@@ -364,8 +364,8 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
     points = ti.Matrix.zero(float, 2, 3)
     depths = ti.Vector.zero(float, 2)
     count = 0
-    a_l = rot_box.transpose() @ (a - c_box)
-    b_l = rot_box.transpose() @ (b - c_box)
+    a_l = mat_t_vec(rot_box, a - c_box)
+    b_l = mat_t_vec(rot_box, b - c_box)
     ab = b_l - a_l
     kind, axis, sgn, t_best, dist, sources = capsule_box_topology(a_l, b_l, radius, half, margin)
     normal_l = vec3(0.0, 0.0, 1.0)
@@ -376,7 +376,7 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
             if sources[e] != T_ABSENT:
                 pe, depth = capsule_face_point(sources[e], t_best, a_l, ab, radius, axis, sgn, half)
                 if depth > -margin:
-                    pw = c_box + rot_box @ pe
+                    pw = c_box + mat_vec(rot_box, pe)
                     for c in ti.static(range(3)):
                         points[count, c] = pw[c]
                     depths[count] = depth
@@ -385,12 +385,12 @@ def capsule_box(a: vec3, b: vec3, radius, c_box: vec3, rot_box: mat3, half: vec3
         p = a_l + t_best * ab
         q = ti.min(ti.max(p, -half), half)
         normal_l = (p - q) / dist
-        pw = c_box + rot_box @ q
+        pw = c_box + mat_vec(rot_box, q)
         for c in ti.static(range(3)):
             points[0, c] = pw[c]
         depths[0] = radius - dist
         count = 1
-    return count, points, rot_box @ normal_l, depths
+    return count, points, mat_vec(rot_box, normal_l), depths
 
 
 @ti.func
@@ -404,8 +404,8 @@ def capsule_halfspace(a: vec3, b: vec3, radius, n: vec3, offset, margin):
     count = 0
     for e in ti.static(range(2)):
         p = a if e == 0 else b
-        if e == 0 or (b - a).norm() > 1e-7:
-            depth = radius + offset - n.dot(p)
+        if e == 0 or norm3(b - a) > 1e-7:
+            depth = radius + offset - dot3(n, p)
             if depth > -margin:
                 pc = p - n * (radius - 0.5 * depth)
                 for c in ti.static(range(3)):
@@ -424,14 +424,17 @@ def box_halfspace(c: vec3, rot: mat3, half: vec3, n: vec3, offset, margin):
     points = ti.Matrix.zero(float, MAX_BOX_BOX, 3)
     depths = ti.Vector.zero(float, MAX_BOX_BOX)
     count = 0
-    if n.dot(c) - offset < _box_radius_on_axis(rot, half, n) + margin:
+    if dot3(n, c) - offset < _box_radius_on_axis(rot, half, n) + margin:
         for k in ti.static(range(8)):
-            corner = c + rot @ vec3(
-                half[0] * (1.0 if k & 1 else -1.0),
-                half[1] * (1.0 if k & 2 else -1.0),
-                half[2] * (1.0 if k & 4 else -1.0),
+            corner = c + mat_vec(
+                rot,
+                vec3(
+                    half[0] * (1.0 if k & 1 else -1.0),
+                    half[1] * (1.0 if k & 2 else -1.0),
+                    half[2] * (1.0 if k & 4 else -1.0),
+                ),
             )
-            depth = offset - n.dot(corner)
+            depth = offset - dot3(n, corner)
             if depth > -margin:
                 pc = corner + 0.5 * depth * n
                 for c3 in ti.static(range(3)):

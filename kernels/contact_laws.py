@@ -8,7 +8,7 @@ exactly mu lambda_n of tangential momentum per substep while sliding (decelerati
 """
 
 from .backend import ti
-from .geometry import mat3, vec3
+from .geometry import cross3, dot3, mat3, mat_vec, vec3
 
 vec2 = ti.math.vec2
 mat2 = ti.math.mat2
@@ -18,23 +18,23 @@ mat2 = ti.math.mat2
 def angular_row(inv_inertia: mat3, r: vec3, direction: vec3):
     """A contact row's angular part for one body at offset r (m) from its centre: (r x d, the
     change of that body's angular velocity per unit impulse along d, I^-1 (r x d))."""
-    rx = r.cross(direction)
-    return rx, inv_inertia @ rx
+    rx = cross3(r, direction)
+    return rx, mat_vec(inv_inertia, rx)
 
 
 @ti.func
 def row_mass_inverse(inv_mass_sum, rx_a: vec3, ang_a: vec3, rx_b: vec3, ang_b: vec3):
     """d^T K d for a unit direction d: the change of relative velocity along d per unit impulse,
     K = (1/m_a + 1/m_b) 1 - [r_a]x I_a^-1 [r_a]x - [r_b]x I_b^-1 [r_b]x."""
-    return inv_mass_sum + rx_a.dot(ang_a) + rx_b.dot(ang_b)
+    return inv_mass_sum + dot3(rx_a, ang_a) + dot3(rx_b, ang_b)
 
 
 @ti.func
 def tangent_basis(n: vec3):
     """Two unit vectors orthogonal to the unit normal n and to each other."""
     helper = vec3(1.0, 0.0, 0.0) if ti.abs(n[0]) < 0.57 else vec3(0.0, 1.0, 0.0)
-    t1 = n.cross(helper).normalized()
-    return t1, n.cross(t1)
+    t1 = cross3(n, helper).normalized()
+    return t1, cross3(n, t1)
 
 
 @ti.func
@@ -42,7 +42,7 @@ def tangent_mass(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_
     """Inverse of the 2x2 tangential block of K for orthonormal tangents t1, t2 (rows 1 and 2)."""
     k11 = row_mass_inverse(inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b)
     k22 = row_mass_inverse(inv_mass_sum, rx2_a, ang2_a, rx2_b, ang2_b)
-    k12 = rx1_a.dot(ang2_a) + rx1_b.dot(ang2_b)
+    k12 = dot3(rx1_a, ang2_a) + dot3(rx1_b, ang2_b)
     return mat2([k11, k12], [k12, k22]).inverse()
 
 

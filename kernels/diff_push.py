@@ -27,11 +27,24 @@ Packed layouts (per env, float of the process's precision, W frame, SI units):
     params [PARAM_SIZE]: object-table friction mu, object mass (kg; the inertia scales with it).
 """
 
+import math
+
 from . import collide, diff_topology, dynamics, scene
 from . import contact_laws as law
 from .backend import params_arg, ti
 from .constants import NUM_PLANES
-from .geometry import inv_inertia_world, mat3, quat_integrate, quat_to_mat, vec3, vec4
+from .geometry import (
+    dot3,
+    inv_inertia_world,
+    mat3,
+    mat_t_vec,
+    mat_vec,
+    norm3,
+    quat_integrate,
+    quat_to_mat,
+    vec3,
+    vec4,
+)
 from .params import SolverParams, WorldParams
 
 STATE_SIZE = 30
@@ -52,7 +65,8 @@ class PushRollout:
 
     simulate_vehicle / simulate_object: False leaves that body where it is (its state is carried
     through unchanged and it takes part in no contact): a cube alone on the table, or a vehicle in
-    free flight.
+    free flight. serial: every substep kernel runs its loop over envs on the calling thread, in
+    order (on the CPU, for a few envs, the thread pool's dispatch costs more than their work).
     """
 
     def __init__(
@@ -63,6 +77,7 @@ class PushRollout:
         simulate_vehicle: bool = True,
         simulate_object: bool = True,
         smoothing: float = 0.0,
+        serial: bool = False,
     ):
         self.num_envs = num_envs
         self.smoothing = float(smoothing)  # the contact laws' temperature (`_manifold_sweep`)
@@ -70,6 +85,8 @@ class PushRollout:
         self.p = params
         self.simulate_vehicle = simulate_vehicle
         self.simulate_object = simulate_object
+        self.vehicle_targets = 1 + int(simulate_object)  # the table, and the object if simulated
+        self.serial = serial
         n, k = num_envs, segment
         big = dict(shape=(k + 1, n), needs_grad=True)
         self.v_pos = ti.Vector.field(3, float, **big)
@@ -107,9 +124,19 @@ class PushRollout:
         self.motor_alpha = params.motor_alpha()
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.table_top = 2.0 * params.table_half[2]
-        self.planes = params.room_planes()
-        assert len(self.planes) == NUM_PLANES
-        self.capsules = params.vehicle_capsules()
+        # the room's planes and the vehicle's capsules as fields: classify loops over them
+        self.room = ti.Vector.field(4, float, shape=NUM_PLANES)  # (normal, offset)
+        self.capsules = params.vehicle_capsules()  # the arm (0), then the feet
+        self.num_capsules = len(self.capsules)
+        self.capsule_a = ti.Vector.field(3, float, shape=self.num_capsules)  # m, in B
+        self.capsule_b = ti.Vector.field(3, float, shape=self.num_capsules)
+        self.capsule_r = ti.field(float, shape=self.num_capsules)
+        for k, plane in enumerate(params.room_planes()):
+            self.room[k] = plane
+        for k, (a, b, r) in enumerate(self.capsules):
+            self.capsule_a[k], self.capsule_b[k], self.capsule_r[k] = a, b, r
+        self.vehicle_radius = params.vehicle_radius()  # m, the vehicle's bounding sphere
+        self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
 
     # ------------------------------------------------------------------ in and out
     def _layout(self):
@@ -198,12 +225,20 @@ class PushRollout:
     # ------------------------------------------------------------------ contact topology
     @ti.kernel
     def classify(self, t: ti.i32):
-        """Contact topology of substep t from the forward narrow phase (not differentiated)."""
+        """Contact topology of substep t from the forward narrow phase (not differentiated).
+
+        Every pair the forward simulator tests (`scene.collide_env`), behind the same broad
+        phase: the object-table and arm-object topology is recorded, any point of another pair
+        (or of an object-table kind outside diff_topology) counts the substep in `unsupported`.
+        The loops over room planes and capsules are dynamic, as in collide_env: each narrow
+        phase is compiled once."""
         margin = self.p.solver.contact_margin
         half_o = ti.Vector(self.p.object_half)
+        half_c = ti.Vector(self.p.cage_half)
         c_t = ti.Vector(self.table_centre)
         rot_t = ti.Matrix.identity(float, 3)
         half_t = ti.Vector(self.p.table_half)
+        ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
             pos_o = self.o_pos[t, i_b]
             rot_o = quat_to_mat(self.o_quat[t, i_b])
@@ -219,40 +254,53 @@ class PushRollout:
                     )
                     if not ok:
                         other += 1
-                for k in ti.static(range(NUM_PLANES)):
-                    plane = ti.Vector(self.planes[k])
-                    other += collide.box_halfspace(
-                        pos_o, rot_o, half_o, plane.xyz, plane[3], margin
-                    )[0]
             if ti.static(self.simulate_vehicle):
-                half_c = ti.Vector(self.p.cage_half)
-                other += collide.box_box(pos_v, rot_v, half_c, c_t, rot_t, half_t, margin)[0]
-                for k in ti.static(range(NUM_PLANES)):
-                    plane = ti.Vector(self.planes[k])
-                    other += collide.box_halfspace(
-                        pos_v, rot_v, half_c, plane.xyz, plane[3], margin
-                    )[0]
-                for cap in ti.static(range(len(self.capsules))):
-                    a_b, b_b, radius = self.capsules[cap]
-                    cap_a = pos_v + rot_v @ ti.Vector(a_b)
-                    cap_b = pos_v + rot_v @ ti.Vector(b_b)
-                    other += collide.capsule_box(cap_a, cap_b, radius, c_t, rot_t, half_t, margin)[
-                        0
-                    ]
-                    for k in ti.static(range(NUM_PLANES)):
-                        plane = ti.Vector(self.planes[k])
-                        other += collide.capsule_halfspace(
-                            cap_a, cap_b, radius, plane.xyz, plane[3], margin
-                        )[0]
-                    if ti.static(self.simulate_object):
-                        if ti.static(cap == 0):
-                            other += self._record_arm(t, i_b, cap_a, cap_b, radius, pos_o, rot_o)
-                        else:
-                            other += collide.capsule_box(
-                                cap_a, cap_b, radius, pos_o, rot_o, half_o, margin
-                            )[0]
+                # the cage and the capsules on the table (target 0) and on the object (1)
+                for target in range(self.vehicle_targets):
+                    c_b, rot_b, half_b = c_t, rot_t, half_t
+                    if target == 1:
+                        c_b, rot_b, half_b = pos_o, rot_o, half_o
+                    if scene.box_gap(pos_v, half_c, c_b, rot_b, half_b) < margin:
+                        other += collide.box_box(pos_v, rot_v, half_c, c_b, rot_b, half_b, margin)[
+                            0
+                        ]
+                    bound = vec3(self.vehicle_half_bound)
+                    if scene.box_gap(pos_v, bound, c_b, rot_b, half_b) < margin:
+                        for cap in range(self.num_capsules):
+                            cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
+                            cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
+                            radius = self.capsule_r[cap]
+                            reach = (0.5 * norm3(cap_b - cap_a) + radius) / ti.sqrt(3.0)
+                            centre = 0.5 * (cap_a + cap_b)
+                            if scene.box_gap(centre, vec3(reach), c_b, rot_b, half_b) < margin:
+                                if target == 1 and cap == 0:
+                                    other += self._record_arm(
+                                        t, i_b, cap_a, cap_b, radius, pos_o, rot_o
+                                    )
+                                else:
+                                    other += collide.capsule_box(
+                                        cap_a, cap_b, radius, c_b, rot_b, half_b, margin
+                                    )[0]
+            # the object and the vehicle (cage corners, capsules) on the floor, walls, ceiling
+            for k in range(NUM_PLANES):
+                plane = self.room[k]
+                normal = plane.xyz
                 if ti.static(self.simulate_object):
-                    other += collide.box_box(pos_v, rot_v, half_c, pos_o, rot_o, half_o, margin)[0]
+                    if dot3(normal, pos_o) - plane[3] < norm3(half_o) + margin:
+                        other += collide.box_halfspace(
+                            pos_o, rot_o, half_o, normal, plane[3], margin
+                        )[0]
+                if ti.static(self.simulate_vehicle):
+                    if dot3(normal, pos_v) - plane[3] < self.vehicle_radius + margin:
+                        other += collide.box_halfspace(
+                            pos_v, rot_v, half_c, normal, plane[3], margin
+                        )[0]
+                        for cap in range(self.num_capsules):
+                            cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
+                            cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
+                            other += collide.capsule_halfspace(
+                                cap_a, cap_b, self.capsule_r[cap], normal, plane[3], margin
+                            )[0]
             if other > 0:
                 self.unsupported[i_b] += 1
 
@@ -261,8 +309,8 @@ class PushRollout:
         """Record the arm-object topology of substep t; returns 1 if it is not differentiable
         here (a face contact from an interior search point, or a capsule inside the box)."""
         half = ti.Vector(self.p.object_half)
-        a_l = rot_o.transpose() @ (cap_a - pos_o)
-        b_l = rot_o.transpose() @ (cap_b - pos_o)
+        a_l = mat_t_vec(rot_o, cap_a - pos_o)
+        b_l = mat_t_vec(rot_o, cap_b - pos_o)
         ab = b_l - a_l
         margin = self.p.solver.contact_margin
         kind, axis, sgn, t_best, _dist, sources = collide.capsule_box_topology(
@@ -283,7 +331,7 @@ class PushRollout:
                     )
                     if depth > -margin:
                         kept[e] = sources[e]
-                        interior = t_best > 0.0 and t_best < 1.0 and ab.norm() >= 1e-7
+                        interior = t_best > 0.0 and t_best < 1.0 and norm3(ab) >= 1e-7
                         if sources[e] == collide.T_BEST and interior:
                             bad = 1
             self.arm_sources[t, i_b] = kept
@@ -326,6 +374,7 @@ class PushRollout:
         on plain vectors). No local here is reassigned: in float32, Taichi 1.7.4's reverse mode
         of this kernel gave zero adjoints for the velocities when they were (the Bodies struct,
         or a local loaded from a field and overwritten in a static branch); float64 was right."""
+        ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
             if ti.static(self.simulate_vehicle):
                 v_vel, v_omega, thrust = dynamics.vehicle_forces(
@@ -355,6 +404,7 @@ class PushRollout:
     @ti.kernel
     def sweep(self, t: ti.i32, it: ti.i32):
         """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
+        ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
             mass = self.mass[i_b]
             pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
@@ -400,6 +450,7 @@ class PushRollout:
         """Semi-implicit Euler from the solved velocities: the state at t + 1 (as
         dynamics.integrate_positions, on plain vectors: through the Bodies struct, Taichi 1.7.4's
         reverse mode of this kernel gave NaN position adjoints in float32)."""
+        ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
             last = ti.static(self.p.solver.iterations)
             dt = ti.static(self.p.solver.substep)
@@ -434,10 +485,10 @@ class PushRollout:
         depths [2] m, normal object -> vehicle)."""
         half = ti.Vector(self.p.object_half)
         a_b, b_b, radius = self.capsules[0]
-        cap_a = pos_v + rot_v @ ti.Vector(a_b)
-        cap_b = pos_v + rot_v @ ti.Vector(b_b)
-        a_l = rot_o.transpose() @ (cap_a - pos_o)
-        b_l = rot_o.transpose() @ (cap_b - pos_o)
+        cap_a = pos_v + mat_vec(rot_v, ti.Vector(a_b))
+        cap_b = pos_v + mat_vec(rot_v, ti.Vector(b_b))
+        a_l = mat_t_vec(rot_o, cap_a - pos_o)
+        b_l = mat_t_vec(rot_o, cap_b - pos_o)
         ab = b_l - a_l
         kind = self.arm_kind[t, i_b]
         count = 0
@@ -456,7 +507,7 @@ class PushRollout:
                     pe, depth = collide.capsule_face_point(
                         sources[e], t_best, a_l, ab, radius, axis, sgn, half
                     )
-                    pw = pos_o + rot_o @ pe
+                    pw = pos_o + mat_vec(rot_o, pe)
                     for c in ti.static(range(3)):
                         points[count, c] = pw[c]
                     depths[count] = depth
@@ -472,14 +523,14 @@ class PushRollout:
                 if clamp[c] != 0.0:
                     q[c] = clamp[c] * half[c]
             d = p - q
-            dist = ti.sqrt(ti.max(d.dot(d), SAFE_NORM_SQ))
+            dist = ti.sqrt(ti.max(dot3(d, d), SAFE_NORM_SQ))
             normal_l = d / dist
-            pw = pos_o + rot_o @ q
+            pw = pos_o + mat_vec(rot_o, q)
             for c in ti.static(range(3)):
                 points[0, c] = pw[c]
             depths[0] = radius - dist
             count = 1
-        return count, points, depths, rot_o @ normal_l
+        return count, points, depths, mat_vec(rot_o, normal_l)
 
 
 @ti.func
@@ -538,9 +589,9 @@ def _manifold_sweep(
     mass_t = law.tangent_mass(
         inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_b, ang2_b
     )
-    twist_a = ii_a @ n
-    twist_b = ii_b @ n
-    mass_twist = 1.0 / ti.max(n.dot(twist_a + twist_b), 1e-12)
+    twist_a = mat_vec(ii_a, n)
+    twist_b = mat_vec(ii_b, n)
+    mass_twist = 1.0 / ti.max(dot3(n, twist_a + twist_b), 1e-12)
     out = lam
     total = 0.0
     for k in ti.static(range(num)):
@@ -556,7 +607,7 @@ def _manifold_sweep(
                 solver.penetration_slop,
                 solver.max_depenetration_speed,
             )
-            v_n = n.dot(v_a - v_b) + rx_a.dot(w_a) - rx_b.dot(w_b)
+            v_n = dot3(n, v_a - v_b) + dot3(rx_a, w_a) - dot3(rx_b, w_b)
             raw = out[k] + mass_n * (bias - v_n)
             lam_k = ti.max(raw, 0.0)
             if ti.static(smoothing > 0.0):
@@ -570,8 +621,8 @@ def _manifold_sweep(
             out[k] = lam_k
             total += lam_k
     v_t = law.vec2(
-        t1.dot(v_a - v_b) + rx1_a.dot(w_a) - rx1_b.dot(w_b),
-        t2.dot(v_a - v_b) + rx2_a.dot(w_a) - rx2_b.dot(w_b),
+        dot3(t1, v_a - v_b) + dot3(rx1_a, w_a) - dot3(rx1_b, w_b),
+        dot3(t2, v_a - v_b) + dot3(rx2_a, w_a) - dot3(rx2_b, w_b),
     )
     lam_t = law.vec2(out[num], out[num + 1])
     lam_t_new = diff_topology.project_to_cone(lam_t - mass_t @ v_t, mu, total)
@@ -586,7 +637,7 @@ def _manifold_sweep(
     w_a = w_a + d_t[1] * ang2_a
     v_b = v_b - (d_t[1] * im_b) * t2
     w_b = w_b - d_t[1] * ang2_b
-    spin = n.dot(w_a) - n.dot(w_b)
+    spin = dot3(n, w_a) - dot3(n, w_b)
     limit = mu * total * twist_radius
     lam_twist = out[num + 2]
     lam_twist_new = ti.min(ti.max(lam_twist - mass_twist * spin, -limit), limit)

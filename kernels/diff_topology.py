@@ -15,7 +15,7 @@ Also here: the NaN-free norm and Coulomb projection that the differentiated swee
 
 from . import collide
 from .backend import ti
-from .geometry import vec3
+from .geometry import mat_t_vec, mat_vec, norm3, vec3
 
 MAX_POINTS = 4  # a box face on a face: at most 4 points in the supported kinds
 KIND_OBJECT_FACE = 0
@@ -51,12 +51,12 @@ def face_point(kind, pos: vec3, rot, anchor: vec3, face_local: vec3, top):
     (object frame, towards the table; kind 0 only); top: the table top's height (m).
     Kind 1: the corner, pushed half its depth up. Kind 0: the reference face's corner, with the
     depth measured along the face normal to the table plane (as box_box's clipped vertices)."""
-    corner = pos + rot @ anchor
+    corner = pos + mat_vec(rot, anchor)
     normal = vec3(0.0, 0.0, 1.0)
     depth = top - corner[2]
     point = corner + 0.5 * depth * normal
     if kind == KIND_OBJECT_FACE:
-        n_ref = rot @ face_local
+        n_ref = mat_vec(rot, face_local)
         h = (top - corner[2]) / n_ref[2]
         depth = -h
         point = corner + 0.5 * h * n_ref
@@ -99,7 +99,7 @@ class ObjectTableTopology:
         )
         ok = kind < 2 and count <= MAX_POINTS
         face = vec3(0.0)
-        axis_local = rot.transpose() @ axis
+        axis_local = mat_t_vec(rot, axis)
         for c in ti.static(range(3)):
             if c == axis_i:
                 face[c] = 1.0 if axis_local[c] >= 0.0 else -1.0
@@ -107,13 +107,13 @@ class ObjectTableTopology:
         for k in ti.static(range(MAX_POINTS)):
             if k < count and ok:
                 p = vec3(points[k, 0], points[k, 1], points[k, 2])
-                local = rot.transpose() @ (p - pos)
+                local = mat_t_vec(rot, p - pos)
                 anchor = vec3(0.0)
                 for c in ti.static(range(3)):
                     anchor[c] = half[c] if local[c] >= 0.0 else -half[c]
                     anchors[k, c] = anchor[c]
                 q, depth, _n = face_point(kind, pos, rot, anchor, face, top)
-                if (q - p).norm() > MATCH_TOLERANCE or ti.abs(depth - depths[k]) > MATCH_TOLERANCE:
+                if norm3(q - p) > MATCH_TOLERANCE or ti.abs(depth - depths[k]) > MATCH_TOLERANCE:
                     ok = False
         if ok:
             self.num_points[t, i_b] = count

@@ -12,6 +12,8 @@ Where the Lee controller's horizontal force is exactly zero (hovering with no ve
 square root of its tilt limit has no derivative; the gradient there is not finite.
 """
 
+import math
+
 from . import dynamics, scene
 from .backend import ti
 from .bodies import Bodies, Body
@@ -27,9 +29,6 @@ class VehicleRollout:
     Fields (W frame, SI units): pos, vel, omega [S + 1, N] vec3 (m, m/s, rad/s), quat [S + 1, N]
     vec4 (w, x, y, z), thrust [S + 1, N] vec4 (rotor thrusts, N), command [S, N] vec4 (per the
     mode, as `World.advance`), all need_grad. touching [N]: substeps with a possible contact.
-
-    vehicle_radius, vehicle_half_bound: the bounding sphere of the vehicle's shapes (m), as
-    computed by `World`.
     """
 
     def __init__(
@@ -37,8 +36,6 @@ class VehicleRollout:
         num_envs: int,
         num_substeps: int,
         params: WorldParams,
-        vehicle_radius: float,
-        vehicle_half_bound: float,
     ):
         self.num_envs = num_envs
         self.num_substeps = num_substeps
@@ -53,8 +50,8 @@ class VehicleRollout:
         self.object_force = ti.Vector.field(3, float, shape=n)  # read by the shared laws: zero
         self.touching = ti.field(ti.i32, shape=n)
         self.motor_alpha = params.motor_alpha()
-        self.vehicle_radius = vehicle_radius
-        self.vehicle_half_bound = vehicle_half_bound
+        self.vehicle_radius = params.vehicle_radius()  # m, the vehicle's bounding sphere
+        self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.planes = params.room_planes()
         assert len(self.planes) == NUM_PLANES

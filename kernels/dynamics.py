@@ -4,7 +4,16 @@ force and the gyroscopic terms on the velocities; then semi-implicit position in
 from . import quadrotor
 from .backend import params_arg, ti
 from .constants import MODE_ACTION, MODE_THRUST
-from .geometry import inv_inertia_world, quat_integrate, quat_to_mat, vec3, vec4
+from .geometry import (
+    cross3,
+    inv_inertia_world,
+    mat_t_vec,
+    mat_vec,
+    quat_integrate,
+    quat_to_mat,
+    vec3,
+    vec4,
+)
 from .params import WorldParams
 
 
@@ -46,7 +55,7 @@ def vehicle_forces(
     g = vec3(0.0, 0.0, -p.gravity)
     inertia_v = ti.Vector(p.vehicle_inertia)
     rot_v = quat_to_mat(quat)
-    omega_body = rot_v.transpose() @ omega
+    omega_body = mat_t_vec(rot_v, omega)
     thrust_des = ti.min(ti.max(cmd, p.thrust_min), p.thrust_max)
     if mode != MODE_THRUST:
         vel_cmd = cmd
@@ -65,8 +74,8 @@ def vehicle_forces(
     b3 = vec3(rot_v[0, 2], rot_v[1, 2], rot_v[2, 2])
     vel_new = vel + dt * (collective / p.vehicle_mass * b3 + g)
     # Euler's equations in the body frame, then back to W.
-    omega_body += dt * (torque_body - omega_body.cross(inertia_v * omega_body)) / inertia_v
-    return vel_new, rot_v @ omega_body, thrust
+    omega_body += dt * (torque_body - cross3(omega_body, inertia_v * omega_body)) / inertia_v
+    return vel_new, mat_vec(rot_v, omega_body), thrust
 
 
 @ti.func
@@ -79,9 +88,9 @@ def object_forces(p: params_arg(WorldParams), quat, vel, omega, force, mass):
     inertia_o = ti.Vector(p.object_inertia) * (mass / p.object_mass)
     rot_o = quat_to_mat(quat)
     vel_new = vel + dt * (force / mass + g)
-    omega_o = rot_o.transpose() @ omega
-    omega_o -= dt * omega_o.cross(inertia_o * omega_o) / inertia_o
-    return vel_new, rot_o @ omega_o
+    omega_o = mat_t_vec(rot_o, omega)
+    omega_o -= dt * cross3(omega_o, inertia_o * omega_o) / inertia_o
+    return vel_new, mat_vec(rot_o, omega_o)
 
 
 @ti.func

@@ -1,10 +1,60 @@
-"""Rotation and quaternion helpers (unit quaternions stored as (w, x, y, z))."""
+"""Rotation and quaternion helpers (unit quaternions stored as (w, x, y, z)), and 3-vector
+algebra written out per component.
+
+`dot3`, `cross3`, `norm3`, `norm_sq3`, `mat_vec` and `mat_t_vec` give the results of Taichi's
+`a.dot(b)`, `a.cross(b)`, `a.norm()`, `a.norm_sqr()`, `m @ v` and `m.transpose() @ v` on 3-vectors
+and 3x3 matrices, with the same operations in the same order (up to the sign of a zero), but
+cost a third of the compile time: Taichi's own are generic Python functions that its frontend
+transforms again at every call, with a zero-initialised accumulator per element (measured:
+a kernel of 60 matrix-vector products and dot products took 1.17 s against 0.41 s to build
+from a warm cache). Other sizes use Taichi's operators.
+"""
 
 from .backend import ti
 
 vec3 = ti.math.vec3
 vec4 = ti.math.vec4
 mat3 = ti.math.mat3
+
+
+@ti.func
+def dot3(a: vec3, b: vec3):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@ti.func
+def norm_sq3(a: vec3):
+    return a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+
+
+@ti.func
+def norm3(a: vec3):
+    return ti.sqrt(norm_sq3(a))
+
+
+@ti.func
+def cross3(a: vec3, b: vec3) -> vec3:
+    return vec3(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@ti.func
+def mat_vec(m: mat3, v: vec3) -> vec3:
+    """m @ v."""
+    return vec3(
+        m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2],
+        m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
+        m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2],
+    )
+
+
+@ti.func
+def mat_t_vec(m: mat3, v: vec3) -> vec3:
+    """m^T @ v."""
+    return vec3(
+        m[0, 0] * v[0] + m[1, 0] * v[1] + m[2, 0] * v[2],
+        m[0, 1] * v[0] + m[1, 1] * v[1] + m[2, 1] * v[2],
+        m[0, 2] * v[0] + m[1, 2] * v[1] + m[2, 2] * v[2],
+    )
 
 
 @ti.func
@@ -50,16 +100,16 @@ def yaw_of(rot: mat3):
 
 
 @ti.func
-def inv_inertia_world(rot: mat3, inv_inertia_body: vec3) -> mat3:
-    """R diag(1/J) R^T."""
-    return (
-        rot
-        @ ti.Matrix(
-            [
-                [inv_inertia_body[0], 0.0, 0.0],
-                [0.0, inv_inertia_body[1], 0.0],
-                [0.0, 0.0, inv_inertia_body[2]],
-            ]
-        )
-        @ rot.transpose()
+def inv_inertia_world(rot: mat3, d: vec3) -> mat3:
+    """R diag(d) R^T (d: the body's inverse principal inertia)."""
+    a0 = vec3(rot[0, 0] * d[0], rot[0, 1] * d[1], rot[0, 2] * d[2])  # row i of R diag(d)
+    a1 = vec3(rot[1, 0] * d[0], rot[1, 1] * d[1], rot[1, 2] * d[2])
+    a2 = vec3(rot[2, 0] * d[0], rot[2, 1] * d[1], rot[2, 2] * d[2])
+    r0 = vec3(rot[0, 0], rot[0, 1], rot[0, 2])
+    r1 = vec3(rot[1, 0], rot[1, 1], rot[1, 2])
+    r2 = vec3(rot[2, 0], rot[2, 1], rot[2, 2])
+    return mat3(
+        [dot3(a0, r0), dot3(a0, r1), dot3(a0, r2)],
+        [dot3(a1, r0), dot3(a1, r1), dot3(a1, r2)],
+        [dot3(a2, r0), dot3(a2, r1), dot3(a2, r2)],
     )

@@ -108,6 +108,21 @@ class WorldParams:
         arm = ((self.arm_start, self.arm_end, self.arm_radius),)
         return arm + tuple((f, f, self.foot_radius) for f in self.feet)
 
+    def vehicle_radius(self) -> float:
+        """m: the bounding sphere about B's origin of every vehicle shape (the cage's corners,
+        the capsules' ends plus their radius), the broad phase's bound."""
+        corners = [
+            (sx * self.cage_half[0], sy * self.cage_half[1], sz * self.cage_half[2])
+            for sx in (-1, 1)
+            for sy in (-1, 1)
+            for sz in (-1, 1)
+        ]
+        reach = [math.dist((0, 0, 0), c) for c in corners]
+        reach += [
+            math.dist((0, 0, 0), e) + r for a, b, r in self.vehicle_capsules() for e in (a, b)
+        ]
+        return max(reach)
+
     def motor_alpha(self) -> float:
         """The rotors' first-order lag per substep: 1 - exp(-dt / tau)."""
         return 1.0 - math.exp(-self.solver.substep / self.motor_time_constant)

@@ -1,7 +1,7 @@
 """Quadrotor laws: the paper's action mapping, Lee velocity controller, allocation, motor lag."""
 
 from .backend import params_arg, ti
-from .geometry import mat3, vec3, vec4, vee, yaw_of
+from .geometry import cross3, dot3, mat3, norm3, vec3, vec4, vee, yaw_of
 from .params import ActionScale, ControllerGains
 
 
@@ -62,13 +62,13 @@ def lee_velocity_control(
         force[0] *= limit / horizontal
         force[1] *= limit / horizontal
     b3 = vec3(rot[0, 2], rot[1, 2], rot[2, 2])
-    thrust = ti.max(force.dot(b3), 0.0)
-    b3_des = force / force.norm()
+    thrust = ti.max(dot3(force, b3), 0.0)
+    b3_des = force / norm3(force)
     psi = yaw_of(rot)
     heading = vec3(ti.cos(psi), ti.sin(psi), 0.0)
-    b2_des = b3_des.cross(heading)
-    b2_des = b2_des / b2_des.norm()
-    b1_des = b2_des.cross(b3_des)
+    b2_des = cross3(b3_des, heading)
+    b2_des = b2_des / norm3(b2_des)
+    b1_des = cross3(b2_des, b3_des)
     rot_des = mat3(
         [b1_des[0], b2_des[0], b3_des[0]],
         [b1_des[1], b2_des[1], b3_des[1]],
@@ -77,7 +77,7 @@ def lee_velocity_control(
     err_rot = 0.5 * vee(rot_des.transpose() @ rot - rot.transpose() @ rot_des)
     omega_des = rot.transpose() @ rot_des @ vec3(0.0, 0.0, yaw_rate_des)
     err_omega = omega_body - omega_des
-    torque = -k_rot * err_rot - k_omega * err_omega + omega_body.cross(inertia * omega_body)
+    torque = -k_rot * err_rot - k_omega * err_omega + cross3(omega_body, inertia * omega_body)
     return thrust, torque
 
 

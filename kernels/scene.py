@@ -21,7 +21,7 @@ from .constants import (
     TOUCH_VEHICLE_ROOM,
     TOUCH_VEHICLE_TABLE,
 )
-from .geometry import mat3, vec3
+from .geometry import dot3, mat3, mat_t_vec, mat_vec, norm3, vec3
 
 
 @ti.func
@@ -44,8 +44,8 @@ def box(world: ti.template(), bodies, which):
 @ti.func
 def capsule(world: ti.template(), pos_v: vec3, rot_v: mat3, which):
     """Capsule `which` of a vehicle at pos_v with rotation rot_v, in W: (a, b, radius)."""
-    a = pos_v + rot_v @ world.capsule_a[which]
-    b = pos_v + rot_v @ world.capsule_b[which]
+    a = pos_v + mat_vec(rot_v, world.capsule_a[which])
+    b = pos_v + mat_vec(rot_v, world.capsule_b[which])
     return a, b, world.capsule_r[which]
 
 
@@ -96,22 +96,22 @@ def collide_env(world: ti.template(), i_b, bodies):
         if box_gap(pos_v, vec3(world.vehicle_half_bound), c2, r2, h2) < margin:
             for cap in range(n_caps):
                 cap_a, cap_b, radius = capsule(world, pos_v, rot_v, cap)
-                reach = (0.5 * (cap_b - cap_a).norm() + radius) / ti.sqrt(3.0)
+                reach = (0.5 * norm3(cap_b - cap_a) + radius) / ti.sqrt(3.0)
                 if box_gap(0.5 * (cap_a + cap_b), vec3(reach), c2, r2, h2) < margin:
                     n, pts, nrm, dep = collide.capsule_box(cap_a, cap_b, radius, c2, r2, h2, margin)
                     a, b, mu, flag = pair_rule(world, i_b, target, True)
                     world.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
     # the object and the vehicle (cage corners, capsules) vs the floor, walls and ceiling
     pos_o, rot_o, half_o = box(world, bodies, BOX_OBJECT)
-    object_radius = half_o.norm()
+    object_radius = norm3(half_o)
     for k in range(NUM_PLANES):
         plane = world.planes[k]
         normal = plane.xyz
-        if normal.dot(pos_o) - plane[3] < object_radius + margin:
+        if dot3(normal, pos_o) - plane[3] < object_radius + margin:
             n, pts, nrm, dep = collide.box_halfspace(pos_o, rot_o, half_o, normal, plane[3], margin)
             a, b, mu, flag = pair_rule(world, i_b, ROOM, False)
             world.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
-        if normal.dot(pos_v) - plane[3] < world.vehicle_radius + margin:
+        if dot3(normal, pos_v) - plane[3] < world.vehicle_radius + margin:
             c1, r1, h1 = box(world, bodies, BOX_CAGE)
             a, b, mu, flag = pair_rule(world, i_b, ROOM, True)
             nv, pts_v, nrm_v, dep_v = collide.box_halfspace(c1, r1, h1, normal, plane[3], margin)
@@ -127,5 +127,5 @@ def collide_env(world: ti.template(), i_b, bodies):
 @ti.func
 def box_gap(c1: vec3, h1: vec3, c2: vec3, rot2: mat3, h2: vec3):
     """Lower bound of the gap (m) between box 1 (bounding sphere) and box 2 (exact extent)."""
-    local = rot2.transpose() @ (c1 - c2)
-    return ti.max(ti.abs(local) - h2, 0.0).norm() - h1.norm()
+    local = mat_t_vec(rot2, c1 - c2)
+    return norm3(ti.max(ti.abs(local) - h2, 0.0)) - norm3(h1)

@@ -60,17 +60,7 @@ class World:
             self.capsule_a[k], self.capsule_b[k], self.capsule_r[k] = a, b, r
         for k, plane in enumerate(params.room_planes()):
             self.planes[k] = plane
-        corners = [
-            (sx * params.cage_half[0], sy * params.cage_half[1], sz * params.cage_half[2])
-            for sx in (-1, 1)
-            for sy in (-1, 1)
-            for sz in (-1, 1)
-        ]
-        reach = [math.dist((0, 0, 0), c) for c in corners]
-        reach += [math.dist((0, 0, 0), e) + r for a, b, r in ends for e in (a, b)]
-        self.vehicle_radius = max(
-            reach
-        )  # m, bounding sphere of all vehicle shapes about B's origin
+        self.vehicle_radius = params.vehicle_radius()  # m, the vehicle's bounding sphere
         self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
         self.motor_alpha = params.motor_alpha()
 

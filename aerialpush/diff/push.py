@@ -24,6 +24,9 @@ MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MO
 # substeps per checkpointed segment (1 s at the default 5 ms substep; for 256 envs its fields
 # and their adjoints take ~65 MB): the backward pass reruns every segment but the last
 DEFAULT_SEGMENT = 200
+# on the CPU, up to this many envs run on one thread (kp.PushRollout's `serial`): the thread
+# pool's dispatch (~70 us per launch measured on 2 cores) costs more than their work
+SERIAL_ENVS = 16
 _kernels: dict[tuple, kp.PushRollout] = {}  # compiled per (N, K, params, bodies simulated)
 
 
@@ -53,8 +56,9 @@ def push_rollout_kernels(
     params = world_params(assets or load_assets(), sim)
     key = (num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing))
     if key not in _kernels:
+        serial = sim.arch == "cpu" and (sim.cpu_threads == 1 or num_envs <= SERIAL_ENVS)
         _kernels[key] = kp.PushRollout(
-            num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing)
+            num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing), serial
         )
     return _kernels[key]
 

@@ -15,7 +15,6 @@ from aerialpush.config import SimConfig
 from aerialpush.diff.field_version import bump_version
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.diff_vehicle import VehicleRollout
-from aerialpush.kernels.world import World
 from aerialpush.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
@@ -34,10 +33,7 @@ def vehicle_rollout_kernels(
     params = world_params(assets or load_assets(), sim)
     key = (num_envs, num_substeps, params)
     if key not in _rollouts:
-        bounds = World(1, params)  # the vehicle's bounding sphere, as the forward world has it
-        _rollouts[key] = VehicleRollout(
-            num_envs, num_substeps, params, bounds.vehicle_radius, bounds.vehicle_half_bound
-        )
+        _rollouts[key] = VehicleRollout(num_envs, num_substeps, params)
     return _rollouts[key]
 
 
