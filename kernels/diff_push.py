@@ -1,18 +1,19 @@
 """`PushRollout`: the vehicle, its arm and the object on the table as a differentiable rollout.
 
-One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`, one
-kernel launch each), so Taichi's reverse-mode kernels (`substep.grad`) give exact adjoints of the
-discrete dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py).
+One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`), so
+Taichi's reverse-mode kernels of each substep's laws give exact adjoints of the discrete dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py).
 The laws are those of `World.advance`: `dynamics.vehicle_forces` and `object_forces` (what
 `apply_rotors_and_forces` computes, with the object's mass a per-env parameter here), the contact
 manifolds of `scene.collide_env` and the sequential-impulse sweeps of `ContactSet.solve`, then
-semi-implicit Euler. The substep runs as three kernels, `forces`, `sweep` (once per solver
-iteration) and `integrate`, each small enough to compile quickly in reverse mode.
+semi-implicit Euler. A segment runs forward as one launch (`run`, not differentiated), whose
+parts write every intermediate the reverse pass reads; the reverse pass runs three kernels per
+substep, the adjoints of `forces`, `sweep` (once per solver iteration) and `integrate`, each small
+enough to compile quickly in reverse mode.
 
 Contacts. Two manifolds are simulated, in the forward solver's order: the object on the table top
 and the arm (capsule 0) on the object. Their topology is split from their geometry:
-`classify(t)` (not differentiated) runs the forward narrow phase on the state of substep t and
-records its discrete choices (which points, of which kind, from which features); `substep(t)`
+`_classify` (not differentiated) runs the forward narrow phase on the state of substep t and
+records its discrete choices (which points, of which kind, from which features); `sweep`
 recomputes every point and depth from the state with those choices held fixed, with the forward
 formulas (`diff_topology.py`, `collide.capsule_box_topology`), so the poses receive gradients
 through the contact geometry. Every other pair of shapes (the cage, the feet, the arm on the
@@ -36,6 +37,7 @@ from .constants import NUM_PLANES
 from .geometry import (
     dot3,
     inv_inertia_world,
+    mat2_vec,
     mat3,
     mat_t_vec,
     mat_vec,
@@ -223,9 +225,10 @@ class PushRollout:
                 params[i_b, 1] = self.mass.grad[i_b]
 
     # ------------------------------------------------------------------ contact topology
-    @ti.kernel
-    def classify(self, t: ti.i32):
-        """Contact topology of substep t from the forward narrow phase (not differentiated).
+    @ti.func
+    def _classify(self, t, i_b):
+        """Env i_b's contact topology of substep t from the forward narrow phase (not
+        differentiated).
 
         Every pair the forward simulator tests (`scene.collide_env`), behind the same broad
         phase: the object-table and arm-object topology is recorded, any point of another pair
@@ -238,71 +241,67 @@ class PushRollout:
         c_t = ti.Vector(self.table_centre)
         rot_t = ti.Matrix.identity(float, 3)
         half_t = ti.Vector(self.p.table_half)
-        ti.loop_config(serialize=self.serial)
-        for i_b in range(self.num_envs):
-            pos_o = self.o_pos[t, i_b]
-            rot_o = quat_to_mat(self.o_quat[t, i_b])
-            pos_v = self.v_pos[t, i_b]
-            rot_v = quat_to_mat(self.v_quat[t, i_b])
-            other = 0  # points of pairs this rollout does not differentiate
-            self.arm_kind[t, i_b] = collide.CAPSULE_NONE
-            self.table_contact.clear(t, i_b)
+        pos_o = self.o_pos[t, i_b]
+        rot_o = quat_to_mat(self.o_quat[t, i_b])
+        pos_v = self.v_pos[t, i_b]
+        rot_v = quat_to_mat(self.v_quat[t, i_b])
+        other = 0  # points of pairs this rollout does not differentiate
+        self.arm_kind[t, i_b] = collide.CAPSULE_NONE
+        self.table_contact.clear(t, i_b)
+        if ti.static(self.simulate_object):
+            if scene.box_gap(pos_o, half_o, c_t, rot_t, half_t) < margin:
+                ok = self.table_contact.record(
+                    t, i_b, pos_o, rot_o, half_o, c_t, half_t, self.table_top, margin
+                )
+                if not ok:
+                    other += 1
+        if ti.static(self.simulate_vehicle):
+            # the cage and the capsules on the table (target 0) and on the object (1)
+            for target in range(self.vehicle_targets):
+                c_b, rot_b, half_b = c_t, rot_t, half_t
+                if target == 1:
+                    c_b, rot_b, half_b = pos_o, rot_o, half_o
+                if scene.box_gap(pos_v, half_c, c_b, rot_b, half_b) < margin:
+                    other += collide.box_box(pos_v, rot_v, half_c, c_b, rot_b, half_b, margin)[0]
+                bound = vec3(self.vehicle_half_bound)
+                if scene.box_gap(pos_v, bound, c_b, rot_b, half_b) < margin:
+                    for cap in range(self.num_capsules):
+                        cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
+                        cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
+                        radius = self.capsule_r[cap]
+                        reach = (0.5 * norm3(cap_b - cap_a) + radius) / ti.sqrt(3.0)
+                        centre = 0.5 * (cap_a + cap_b)
+                        if scene.box_gap(centre, vec3(reach), c_b, rot_b, half_b) < margin:
+                            if target == 1 and cap == 0:
+                                other += self._record_arm(
+                                    t, i_b, cap_a, cap_b, radius, pos_o, rot_o
+                                )
+                            else:
+                                other += collide.capsule_box(
+                                    cap_a, cap_b, radius, c_b, rot_b, half_b, margin
+                                )[0]
+        # the object and the vehicle (cage corners, capsules) on the floor, walls, ceiling
+        for k in range(NUM_PLANES):
+            plane = self.room[k]
+            normal = plane.xyz
             if ti.static(self.simulate_object):
-                if scene.box_gap(pos_o, half_o, c_t, rot_t, half_t) < margin:
-                    ok = self.table_contact.record(
-                        t, i_b, pos_o, rot_o, half_o, c_t, half_t, self.table_top, margin
-                    )
-                    if not ok:
-                        other += 1
+                if dot3(normal, pos_o) - plane[3] < norm3(half_o) + margin:
+                    other += collide.box_halfspace(pos_o, rot_o, half_o, normal, plane[3], margin)[
+                        0
+                    ]
             if ti.static(self.simulate_vehicle):
-                # the cage and the capsules on the table (target 0) and on the object (1)
-                for target in range(self.vehicle_targets):
-                    c_b, rot_b, half_b = c_t, rot_t, half_t
-                    if target == 1:
-                        c_b, rot_b, half_b = pos_o, rot_o, half_o
-                    if scene.box_gap(pos_v, half_c, c_b, rot_b, half_b) < margin:
-                        other += collide.box_box(pos_v, rot_v, half_c, c_b, rot_b, half_b, margin)[
-                            0
-                        ]
-                    bound = vec3(self.vehicle_half_bound)
-                    if scene.box_gap(pos_v, bound, c_b, rot_b, half_b) < margin:
-                        for cap in range(self.num_capsules):
-                            cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
-                            cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
-                            radius = self.capsule_r[cap]
-                            reach = (0.5 * norm3(cap_b - cap_a) + radius) / ti.sqrt(3.0)
-                            centre = 0.5 * (cap_a + cap_b)
-                            if scene.box_gap(centre, vec3(reach), c_b, rot_b, half_b) < margin:
-                                if target == 1 and cap == 0:
-                                    other += self._record_arm(
-                                        t, i_b, cap_a, cap_b, radius, pos_o, rot_o
-                                    )
-                                else:
-                                    other += collide.capsule_box(
-                                        cap_a, cap_b, radius, c_b, rot_b, half_b, margin
-                                    )[0]
-            # the object and the vehicle (cage corners, capsules) on the floor, walls, ceiling
-            for k in range(NUM_PLANES):
-                plane = self.room[k]
-                normal = plane.xyz
-                if ti.static(self.simulate_object):
-                    if dot3(normal, pos_o) - plane[3] < norm3(half_o) + margin:
-                        other += collide.box_halfspace(
-                            pos_o, rot_o, half_o, normal, plane[3], margin
+                if dot3(normal, pos_v) - plane[3] < self.vehicle_radius + margin:
+                    other += collide.box_halfspace(pos_v, rot_v, half_c, normal, plane[3], margin)[
+                        0
+                    ]
+                    for cap in range(self.num_capsules):
+                        cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
+                        cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
+                        other += collide.capsule_halfspace(
+                            cap_a, cap_b, self.capsule_r[cap], normal, plane[3], margin
                         )[0]
-                if ti.static(self.simulate_vehicle):
-                    if dot3(normal, pos_v) - plane[3] < self.vehicle_radius + margin:
-                        other += collide.box_halfspace(
-                            pos_v, rot_v, half_c, normal, plane[3], margin
-                        )[0]
-                        for cap in range(self.num_capsules):
-                            cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
-                            cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
-                            other += collide.capsule_halfspace(
-                                cap_a, cap_b, self.capsule_r[cap], normal, plane[3], margin
-                            )[0]
-            if other > 0:
-                self.unsupported[i_b] += 1
+        if other > 0:
+            self.unsupported[i_b] += 1
 
     @ti.func
     def _record_arm(self, t, i_b, cap_a, cap_b, radius, pos_o, rot_o):
@@ -351,17 +350,25 @@ class PushRollout:
                     bad = 1
         return bad
 
-    # ------------------------------------------------------------------ one substep
-    def substep(self, t: int, mode: int) -> None:
-        """State t -> t + 1 for every env: forces, the solver's sweeps, integration (kernels
-        small enough to compile quickly in reverse mode; `substep_grad` runs their adjoints)."""
-        self.forces(t, mode)
-        for sweep in range(self.p.solver.iterations):
-            self.sweep(t, sweep)
-        self.integrate(t)
+    # ------------------------------------------------------------------ substeps
+    @ti.kernel
+    def run(self, steps: ti.i32, mode: ti.i32):
+        """Substeps 0 .. steps - 1 of the segment forward, in one launch: per env and substep
+        `classify`, `forces`, the solver's sweeps and `integrate`, which write every field the
+        reverse pass reads (`substep_grad`: the adjoints of forces, sweep and integrate, one
+        launch each per substep). Not differentiated itself."""
+        ti.loop_config(serialize=self.serial)
+        for i_b in range(self.num_envs):
+            for t in range(steps):
+                self._classify(t, i_b)
+                self._forces(t, mode, i_b)
+                for it in range(self.p.solver.iterations):
+                    self._sweep(t, it, i_b)
+                self._integrate(t, i_b)
 
     def substep_grad(self, t: int, mode: int) -> None:
-        """The adjoint of `substep(t, mode)` (after the forward pass of substep t)."""
+        """The adjoint of substep t (after `run` wrote the segment's fields): the reverse-mode
+        kernels of `integrate`, each `sweep` and `forces`."""
         self.integrate.grad(t)
         for sweep in reversed(range(self.p.solver.iterations)):
             self.sweep.grad(t, sweep)
@@ -376,74 +383,84 @@ class PushRollout:
         or a local loaded from a field and overwritten in a static branch); float64 was right."""
         ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
-            if ti.static(self.simulate_vehicle):
-                v_vel, v_omega, thrust = dynamics.vehicle_forces(
-                    self.p, self.motor_alpha, self.v_quat[t, i_b], self.v_vel[t, i_b],
-                    self.v_omega[t, i_b], self.thrust[t, i_b], self.command[t, i_b], mode,
-                )  # fmt: skip
-                self.thrust[t + 1, i_b] = thrust
-                self.s_v_vel[t, 0, i_b] = v_vel
-                self.s_v_omega[t, 0, i_b] = v_omega
-            else:
-                self.thrust[t + 1, i_b] = self.thrust[t, i_b]
-                self.s_v_vel[t, 0, i_b] = self.v_vel[t, i_b]
-                self.s_v_omega[t, 0, i_b] = self.v_omega[t, i_b]
-            if ti.static(self.simulate_object):
-                o_vel, o_omega = dynamics.object_forces(
-                    self.p, self.o_quat[t, i_b], self.o_vel[t, i_b], self.o_omega[t, i_b],
-                    self.force[t, i_b], self.mass[i_b],
-                )  # fmt: skip
-                self.s_o_vel[t, 0, i_b] = o_vel
-                self.s_o_omega[t, 0, i_b] = o_omega
-            else:
-                self.s_o_vel[t, 0, i_b] = self.o_vel[t, i_b]
-                self.s_o_omega[t, 0, i_b] = self.o_omega[t, i_b]
-            self.lam_table[t, 0, i_b] = ti.Vector.zero(float, LAM_TABLE)
-            self.lam_arm[t, 0, i_b] = ti.Vector.zero(float, LAM_ARM)
+            self._forces(t, mode, i_b)
+
+    @ti.func
+    def _forces(self, t, mode, i_b):
+        """Env i_b's part of `forces`."""
+        if ti.static(self.simulate_vehicle):
+            v_vel, v_omega, thrust = dynamics.vehicle_forces(
+                self.p, self.motor_alpha, self.v_quat[t, i_b], self.v_vel[t, i_b],
+                self.v_omega[t, i_b], self.thrust[t, i_b], self.command[t, i_b], mode,
+            )  # fmt: skip
+            self.thrust[t + 1, i_b] = thrust
+            self.s_v_vel[t, 0, i_b] = v_vel
+            self.s_v_omega[t, 0, i_b] = v_omega
+        else:
+            self.thrust[t + 1, i_b] = self.thrust[t, i_b]
+            self.s_v_vel[t, 0, i_b] = self.v_vel[t, i_b]
+            self.s_v_omega[t, 0, i_b] = self.v_omega[t, i_b]
+        if ti.static(self.simulate_object):
+            o_vel, o_omega = dynamics.object_forces(
+                self.p, self.o_quat[t, i_b], self.o_vel[t, i_b], self.o_omega[t, i_b],
+                self.force[t, i_b], self.mass[i_b],
+            )  # fmt: skip
+            self.s_o_vel[t, 0, i_b] = o_vel
+            self.s_o_omega[t, 0, i_b] = o_omega
+        else:
+            self.s_o_vel[t, 0, i_b] = self.o_vel[t, i_b]
+            self.s_o_omega[t, 0, i_b] = self.o_omega[t, i_b]
+        self.lam_table[t, 0, i_b] = ti.Vector.zero(float, LAM_TABLE)
+        self.lam_arm[t, 0, i_b] = ti.Vector.zero(float, LAM_ARM)
 
     @ti.kernel
     def sweep(self, t: ti.i32, it: ti.i32):
         """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
         ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
-            mass = self.mass[i_b]
-            pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
-            rot_o = quat_to_mat(self.o_quat[t, i_b])
-            inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
-            inv_inertia_o = inv_inertia_world(rot_o, 1.0 / inertia_o)
-            rot_v = quat_to_mat(self.v_quat[t, i_b])
-            inv_inertia_v = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
-            v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
-            v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
-            lam_t = self.lam_table[t, it, i_b]
-            lam_a = self.lam_arm[t, it, i_b]
-            zero = vec3(0.0)
-            inv_mass_o = 1.0 / mass
-            count_t, points_t, depths_t, n_t = self.table_contact.geometry(
-                t, i_b, pos_o, rot_o, self.table_top
+            self._sweep(t, it, i_b)
+
+    @ti.func
+    def _sweep(self, t, it, i_b):
+        """Env i_b's part of `sweep`."""
+        mass = self.mass[i_b]
+        pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
+        rot_o = quat_to_mat(self.o_quat[t, i_b])
+        inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
+        inv_inertia_o = inv_inertia_world(rot_o, 1.0 / inertia_o)
+        rot_v = quat_to_mat(self.v_quat[t, i_b])
+        inv_inertia_v = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
+        v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
+        v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
+        lam_t = self.lam_table[t, it, i_b]
+        lam_a = self.lam_arm[t, it, i_b]
+        zero = vec3(0.0)
+        inv_mass_o = 1.0 / mass
+        count_t, points_t, depths_t, n_t = self.table_contact.geometry(
+            t, i_b, pos_o, rot_o, self.table_top
+        )
+        if count_t > 0:
+            v_o, w_o, _v, _w, lam_t = _manifold_sweep(
+                v_o, w_o, zero, zero, inv_mass_o, 0.0, inv_inertia_o, mat3(0.0),
+                pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
+                self.p.solver, ti.static(self.smoothing),
+            )  # fmt: skip
+        if ti.static(self.simulate_vehicle):
+            count_a, points_a, depths_a, n_a = self._arm_geometry(
+                t, i_b, pos_v, rot_v, pos_o, rot_o
             )
-            if count_t > 0:
-                v_o, w_o, _v, _w, lam_t = _manifold_sweep(
-                    v_o, w_o, zero, zero, inv_mass_o, 0.0, inv_inertia_o, mat3(0.0),
-                    pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
-                    self.p.solver, ti.static(self.smoothing),
+            if count_a > 0:
+                v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
+                    v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
+                    inv_inertia_v, inv_inertia_o, pos_v, pos_o, count_a, points_a, depths_a, n_a,
+                    self.p.mu_vehicle_object, lam_a, self.p.solver, ti.static(self.smoothing),
                 )  # fmt: skip
-            if ti.static(self.simulate_vehicle):
-                count_a, points_a, depths_a, n_a = self._arm_geometry(
-                    t, i_b, pos_v, rot_v, pos_o, rot_o
-                )
-                if count_a > 0:
-                    v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
-                        v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
-                        inv_inertia_v, inv_inertia_o, pos_v, pos_o, count_a, points_a, depths_a, n_a,
-                        self.p.mu_vehicle_object, lam_a, self.p.solver, ti.static(self.smoothing),
-                    )  # fmt: skip
-            self.s_v_vel[t, it + 1, i_b] = v_v
-            self.s_v_omega[t, it + 1, i_b] = w_v
-            self.s_o_vel[t, it + 1, i_b] = v_o
-            self.s_o_omega[t, it + 1, i_b] = w_o
-            self.lam_table[t, it + 1, i_b] = lam_t
-            self.lam_arm[t, it + 1, i_b] = lam_a
+        self.s_v_vel[t, it + 1, i_b] = v_v
+        self.s_v_omega[t, it + 1, i_b] = w_v
+        self.s_o_vel[t, it + 1, i_b] = v_o
+        self.s_o_omega[t, it + 1, i_b] = w_o
+        self.lam_table[t, it + 1, i_b] = lam_t
+        self.lam_arm[t, it + 1, i_b] = lam_a
 
     @ti.kernel
     def integrate(self, t: ti.i32):
@@ -452,32 +469,37 @@ class PushRollout:
         reverse mode of this kernel gave NaN position adjoints in float32)."""
         ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
-            last = ti.static(self.p.solver.iterations)
-            dt = ti.static(self.p.solver.substep)
-            if ti.static(self.simulate_vehicle):
-                vel = self.s_v_vel[t, last, i_b]
-                omega = self.s_v_omega[t, last, i_b]
-                self.v_pos[t + 1, i_b] = self.v_pos[t, i_b] + dt * vel
-                self.v_quat[t + 1, i_b] = quat_integrate(self.v_quat[t, i_b], omega, dt)
-                self.v_vel[t + 1, i_b] = vel
-                self.v_omega[t + 1, i_b] = omega
-            else:
-                self.v_pos[t + 1, i_b] = self.v_pos[t, i_b]
-                self.v_quat[t + 1, i_b] = self.v_quat[t, i_b]
-                self.v_vel[t + 1, i_b] = self.v_vel[t, i_b]
-                self.v_omega[t + 1, i_b] = self.v_omega[t, i_b]
-            if ti.static(self.simulate_object):
-                vel = self.s_o_vel[t, last, i_b]
-                omega = self.s_o_omega[t, last, i_b]
-                self.o_pos[t + 1, i_b] = self.o_pos[t, i_b] + dt * vel
-                self.o_quat[t + 1, i_b] = quat_integrate(self.o_quat[t, i_b], omega, dt)
-                self.o_vel[t + 1, i_b] = vel
-                self.o_omega[t + 1, i_b] = omega
-            else:
-                self.o_pos[t + 1, i_b] = self.o_pos[t, i_b]
-                self.o_quat[t + 1, i_b] = self.o_quat[t, i_b]
-                self.o_vel[t + 1, i_b] = self.o_vel[t, i_b]
-                self.o_omega[t + 1, i_b] = self.o_omega[t, i_b]
+            self._integrate(t, i_b)
+
+    @ti.func
+    def _integrate(self, t, i_b):
+        """Env i_b's part of `integrate`."""
+        last = ti.static(self.p.solver.iterations)
+        dt = ti.static(self.p.solver.substep)
+        if ti.static(self.simulate_vehicle):
+            vel = self.s_v_vel[t, last, i_b]
+            omega = self.s_v_omega[t, last, i_b]
+            self.v_pos[t + 1, i_b] = self.v_pos[t, i_b] + dt * vel
+            self.v_quat[t + 1, i_b] = quat_integrate(self.v_quat[t, i_b], omega, dt)
+            self.v_vel[t + 1, i_b] = vel
+            self.v_omega[t + 1, i_b] = omega
+        else:
+            self.v_pos[t + 1, i_b] = self.v_pos[t, i_b]
+            self.v_quat[t + 1, i_b] = self.v_quat[t, i_b]
+            self.v_vel[t + 1, i_b] = self.v_vel[t, i_b]
+            self.v_omega[t + 1, i_b] = self.v_omega[t, i_b]
+        if ti.static(self.simulate_object):
+            vel = self.s_o_vel[t, last, i_b]
+            omega = self.s_o_omega[t, last, i_b]
+            self.o_pos[t + 1, i_b] = self.o_pos[t, i_b] + dt * vel
+            self.o_quat[t + 1, i_b] = quat_integrate(self.o_quat[t, i_b], omega, dt)
+            self.o_vel[t + 1, i_b] = vel
+            self.o_omega[t + 1, i_b] = omega
+        else:
+            self.o_pos[t + 1, i_b] = self.o_pos[t, i_b]
+            self.o_quat[t + 1, i_b] = self.o_quat[t, i_b]
+            self.o_vel[t + 1, i_b] = self.o_vel[t, i_b]
+            self.o_omega[t + 1, i_b] = self.o_omega[t, i_b]
 
     @ti.func
     def _arm_geometry(self, t, i_b, pos_v, rot_v, pos_o, rot_o):
@@ -625,9 +647,9 @@ def _manifold_sweep(
         dot3(t2, v_a - v_b) + dot3(rx2_a, w_a) - dot3(rx2_b, w_b),
     )
     lam_t = law.vec2(out[num], out[num + 1])
-    lam_t_new = diff_topology.project_to_cone(lam_t - mass_t @ v_t, mu, total)
+    lam_t_new = diff_topology.project_to_cone(lam_t - mat2_vec(mass_t, v_t), mu, total)
     if ti.static(smoothing > 0.0):
-        lam_t_new = _soft_project_to_cone(lam_t - mass_t @ v_t, mu * total, smoothing)
+        lam_t_new = _soft_project_to_cone(lam_t - mat2_vec(mass_t, v_t), mu * total, smoothing)
     d_t = lam_t_new - lam_t
     v_a = v_a + (d_t[0] * im_a) * t1
     w_a = w_a + d_t[0] * ang1_a

@@ -1,13 +1,14 @@
 """Rotation and quaternion helpers (unit quaternions stored as (w, x, y, z)), and 3-vector
 algebra written out per component.
 
-`dot3`, `cross3`, `norm3`, `norm_sq3`, `mat_vec` and `mat_t_vec` give the results of Taichi's
-`a.dot(b)`, `a.cross(b)`, `a.norm()`, `a.norm_sqr()`, `m @ v` and `m.transpose() @ v` on 3-vectors
-and 3x3 matrices, with the same operations in the same order (up to the sign of a zero), but
+`dot3`, `cross3`, `norm3`, `norm_sq3`, `mat_vec`, `mat_t_vec`, `mat_t_mat`, `mat2_vec` and
+`mat4_vec` give the results of Taichi's `a.dot(b)`, `a.cross(b)`, `a.norm()`, `a.norm_sqr()`,
+`m @ v`, `m.transpose() @ v` and `a.transpose() @ b` (3-vectors and 3x3 matrices) and of `m @ v`
+for 2x2 and 4x4 matrices, with the same operations in the same order (up to the sign of a zero), but
 cost a third of the compile time: Taichi's own are generic Python functions that its frontend
 transforms again at every call, with a zero-initialised accumulator per element (measured:
 a kernel of 60 matrix-vector products and dot products took 1.17 s against 0.41 s to build
-from a warm cache). Other sizes use Taichi's operators.
+from a warm cache).
 """
 
 from .backend import ti
@@ -54,6 +55,38 @@ def mat_t_vec(m: mat3, v: vec3) -> vec3:
         m[0, 0] * v[0] + m[1, 0] * v[1] + m[2, 0] * v[2],
         m[0, 1] * v[0] + m[1, 1] * v[1] + m[2, 1] * v[2],
         m[0, 2] * v[0] + m[1, 2] * v[1] + m[2, 2] * v[2],
+    )
+
+
+@ti.func
+def _col_dot(a: mat3, i: ti.template(), b: mat3, j: ti.template()):
+    return a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
+
+
+@ti.func
+def mat_t_mat(a: mat3, b: mat3) -> mat3:
+    """a^T @ b."""
+    return mat3(
+        [_col_dot(a, 0, b, 0), _col_dot(a, 0, b, 1), _col_dot(a, 0, b, 2)],
+        [_col_dot(a, 1, b, 0), _col_dot(a, 1, b, 1), _col_dot(a, 1, b, 2)],
+        [_col_dot(a, 2, b, 0), _col_dot(a, 2, b, 1), _col_dot(a, 2, b, 2)],
+    )
+
+
+@ti.func
+def mat2_vec(m, v):
+    """m @ v for a 2x2 matrix."""
+    return ti.math.vec2(m[0, 0] * v[0] + m[0, 1] * v[1], m[1, 0] * v[0] + m[1, 1] * v[1])
+
+
+@ti.func
+def mat4_vec(m, v) -> vec4:
+    """m @ v for a 4x4 matrix."""
+    return vec4(
+        m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2] + m[0, 3] * v[3],
+        m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2] + m[1, 3] * v[3],
+        m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2] + m[2, 3] * v[3],
+        m[3, 0] * v[0] + m[3, 1] * v[1] + m[3, 2] * v[2] + m[3, 3] * v[3],
     )
 
 

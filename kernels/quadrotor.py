@@ -1,7 +1,19 @@
 """Quadrotor laws: the paper's action mapping, Lee velocity controller, allocation, motor lag."""
 
 from .backend import params_arg, ti
-from .geometry import cross3, dot3, mat3, norm3, vec3, vec4, vee, yaw_of
+from .geometry import (
+    cross3,
+    dot3,
+    mat3,
+    mat4_vec,
+    mat_t_mat,
+    mat_vec,
+    norm3,
+    vec3,
+    vec4,
+    vee,
+    yaw_of,
+)
 from .params import ActionScale, ControllerGains
 
 
@@ -74,8 +86,8 @@ def lee_velocity_control(
         [b1_des[1], b2_des[1], b3_des[1]],
         [b1_des[2], b2_des[2], b3_des[2]],
     )
-    err_rot = 0.5 * vee(rot_des.transpose() @ rot - rot.transpose() @ rot_des)
-    omega_des = rot.transpose() @ rot_des @ vec3(0.0, 0.0, yaw_rate_des)
+    err_rot = 0.5 * vee(mat_t_mat(rot_des, rot) - mat_t_mat(rot, rot_des))
+    omega_des = mat_vec(mat_t_mat(rot, rot_des), vec3(0.0, 0.0, yaw_rate_des))
     err_omega = omega_body - omega_des
     torque = -k_rot * err_rot - k_omega * err_omega + cross3(omega_body, inertia * omega_body)
     return thrust, torque
@@ -85,7 +97,7 @@ def lee_velocity_control(
 def allocate(thrust, torque: vec3, alloc_inv: ti.template(), thrust_min, thrust_max) -> vec4:
     """Rotor thrusts (N) for a desired (collective thrust, body torque), clamped to the limits."""
     wrench = vec4(thrust, torque[0], torque[1], torque[2])
-    return ti.min(ti.max(alloc_inv @ wrench, thrust_min), thrust_max)
+    return ti.min(ti.max(mat4_vec(alloc_inv, wrench), thrust_min), thrust_max)
 
 
 @ti.func
@@ -97,5 +109,5 @@ def motor_lag(thrust: vec4, thrust_des: vec4, alpha) -> vec4:
 @ti.func
 def rotor_wrench(thrust: vec4, alloc: ti.template()):
     """Collective thrust (N, along z_B) and body torque (N m) of the rotor thrusts."""
-    wrench = alloc @ thrust
+    wrench = mat4_vec(alloc, thrust)
     return wrench[0], vec3(wrench[1], wrench[2], wrench[3])

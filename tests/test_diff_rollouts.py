@@ -162,8 +162,9 @@ def test_gradients_are_finite_over_random_rollouts_with_contacts():
 def test_arm_push_gradients_against_finite_differences():
     """The vehicle pushing the object with its arm (kernels/diff_push.py): the object's final
     position against every substep's velocity command, the friction and the vehicle's velocity,
-    through checkpointed segments (16, 16, 8 substeps). Slow: the reverse-mode kernels of the vehicle, the arm contact and the object compile in about
-    4 CPU minutes in float64 (259 s measured)."""
+    through checkpointed segments (16, 16, 8 substeps). Slow: the kernels of the vehicle, the
+    arm contact and the object, plain and smoothed, compile in float64 in about 80 s (16 s with
+    a warm kernel cache)."""
     run = subprocess.run(
         [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
         check=True,

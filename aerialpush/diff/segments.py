@@ -11,8 +11,8 @@ count on the kernels object tells), so a rollout of S <= K substeps is not rerun
 
 The kernels object (e.g. `kernels.diff_push.PushRollout`) provides `num_envs`, `segment`,
 `unsupported` (a per-env count of substeps outside what it differentiates) and the kernels
-`load(state, inputs, params, steps)`, `classify(t)`, `substep(t, mode)`, `substep_grad(t, mode)`,
-`trajectory(out, steps, grad)`, `seed(g, steps)` and `input_grads(inputs, params, steps)`.
+`load(state, inputs, params, steps)`, `run(steps, mode)` (the segment forward), `substep_grad(t,
+mode)`, `trajectory(out, steps, grad)`, `seed(g, steps)` and `input_grads(inputs, params, steps)`.
 """
 
 from __future__ import annotations
@@ -31,9 +31,7 @@ def _run_segment(kernels, states, inputs, params, start, steps, mode) -> int:
     kernels.load(
         states[start].contiguous(), inputs[start : start + steps].contiguous(), params, steps
     )
-    for t in range(steps):
-        kernels.classify(t)
-        kernels.substep(t, mode)
+    kernels.run(steps, mode)
     return kernels.unsupported.to_torch()
 
 

@@ -55,7 +55,10 @@ class PushObservation:
                 raise ObservationError(f"{source}: column {name} has non-finite values")
         table = torch.from_numpy(np.stack([data[name] for name in COLUMNS], 1))
         try:
-            return cls(table[:, 0], table[:, 1:4], table[:, 4:8])
+            # contiguous columns (a strided time column slows torch.searchsorted, with a warning)
+            return cls(
+                table[:, 0].contiguous(), table[:, 1:4].contiguous(), table[:, 4:8].contiguous()
+            )
         except ObservationError as error:
             raise ObservationError(f"{source}: {error}") from None
 
