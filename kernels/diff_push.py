@@ -112,6 +112,19 @@ class PushRollout:
         self.s_o_omega = ti.Vector.field(3, float, **sweeps)
         self.lam_table = ti.Vector.field(LAM_TABLE, float, **sweeps)
         self.lam_arm = ti.Vector.field(LAM_ARM, float, **sweeps)
+        # each substep's contact geometry and world inverse inertias (`contacts`), read by every
+        # sweep: computed once per substep, not once per sweep, forward and in reverse
+        rows = dict(shape=(k, n), needs_grad=True)
+        self.t_points = ti.Matrix.field(diff_topology.MAX_POINTS, 3, float, **rows)  # W, m
+        self.t_depths = ti.Vector.field(diff_topology.MAX_POINTS, float, **rows)  # m
+        self.t_normal = ti.Vector.field(3, float, **rows)  # table -> object
+        self.a_points = ti.Matrix.field(ARM_POINTS, 3, float, **rows)
+        self.a_depths = ti.Vector.field(ARM_POINTS, float, **rows)
+        self.a_normal = ti.Vector.field(3, float, **rows)  # object -> vehicle
+        self.ii_o = ti.Matrix.field(3, 3, float, **rows)  # object, 1 / (kg m^2), W
+        self.ii_v = ti.Matrix.field(3, 3, float, **rows)  # vehicle
+        self.t_count = ti.field(ti.i32, shape=(k, n))
+        self.a_count = ti.field(ti.i32, shape=(k, n))
         # topology of each substep (classify)
         self.table_contact = diff_topology.ObjectTableTopology(k, n)
         self.arm_kind = ti.field(ti.i32, shape=(k, n))
@@ -207,6 +220,14 @@ class PushRollout:
                     self.s_o_omega.grad[t, it, i_b] = vec3(0.0)
                     self.lam_table.grad[t, it, i_b] = ti.Vector.zero(float, LAM_TABLE)
                     self.lam_arm.grad[t, it, i_b] = ti.Vector.zero(float, LAM_ARM)
+                self.t_points.grad[t, i_b] = ti.Matrix.zero(float, diff_topology.MAX_POINTS, 3)
+                self.t_depths.grad[t, i_b] = ti.Vector.zero(float, diff_topology.MAX_POINTS)
+                self.t_normal.grad[t, i_b] = vec3(0.0)
+                self.a_points.grad[t, i_b] = ti.Matrix.zero(float, ARM_POINTS, 3)
+                self.a_depths.grad[t, i_b] = ti.Vector.zero(float, ARM_POINTS)
+                self.a_normal.grad[t, i_b] = vec3(0.0)
+                self.ii_o.grad[t, i_b] = mat3(0.0)
+                self.ii_v.grad[t, i_b] = mat3(0.0)
             if t == 0:
                 self.mu.grad[i_b] = 0.0
                 self.mass.grad[i_b] = 0.0
@@ -362,6 +383,7 @@ class PushRollout:
             for t in range(steps):
                 self._classify(t, i_b)
                 self._forces(t, mode, i_b)
+                self._contacts(t, i_b)
                 for it in range(self.p.solver.iterations):
                     self._sweep(t, it, i_b)
                 self._integrate(t, i_b)
@@ -372,6 +394,7 @@ class PushRollout:
         self.integrate.grad(t)
         for sweep in reversed(range(self.p.solver.iterations)):
             self.sweep.grad(t, sweep)
+        self.contacts.grad(t)
         self.forces.grad(t, mode)
 
     @ti.kernel
@@ -414,6 +437,41 @@ class PushRollout:
         self.lam_arm[t, 0, i_b] = ti.Vector.zero(float, LAM_ARM)
 
     @ti.kernel
+    def contacts(self, t: ti.i32):
+        """The contact geometry of substep t at its poses (points, depths, normals of the
+        object-table and arm-object manifolds, with the topology `_classify` recorded) and the
+        bodies' world inverse inertias: what every sweep of the substep reads."""
+        ti.loop_config(serialize=self.serial)
+        for i_b in range(self.num_envs):
+            self._contacts(t, i_b)
+
+    @ti.func
+    def _contacts(self, t, i_b):
+        """Env i_b's part of `contacts`."""
+        mass = self.mass[i_b]
+        pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
+        rot_o = quat_to_mat(self.o_quat[t, i_b])
+        inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
+        self.ii_o[t, i_b] = inv_inertia_world(rot_o, 1.0 / inertia_o)
+        count_t, points_t, depths_t, n_t = self.table_contact.geometry(
+            t, i_b, pos_o, rot_o, self.table_top
+        )
+        self.t_count[t, i_b] = count_t
+        self.t_points[t, i_b] = points_t
+        self.t_depths[t, i_b] = depths_t
+        self.t_normal[t, i_b] = n_t
+        if ti.static(self.simulate_vehicle):
+            rot_v = quat_to_mat(self.v_quat[t, i_b])
+            self.ii_v[t, i_b] = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
+            count_a, points_a, depths_a, n_a = self._arm_geometry(
+                t, i_b, pos_v, rot_v, pos_o, rot_o
+            )
+            self.a_count[t, i_b] = count_a
+            self.a_points[t, i_b] = points_a
+            self.a_depths[t, i_b] = depths_a
+            self.a_normal[t, i_b] = n_a
+
+    @ti.kernel
     def sweep(self, t: ti.i32, it: ti.i32):
         """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
         ti.loop_config(serialize=self.serial)
@@ -425,19 +483,18 @@ class PushRollout:
         """Env i_b's part of `sweep`."""
         mass = self.mass[i_b]
         pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
-        rot_o = quat_to_mat(self.o_quat[t, i_b])
-        inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
-        inv_inertia_o = inv_inertia_world(rot_o, 1.0 / inertia_o)
-        rot_v = quat_to_mat(self.v_quat[t, i_b])
-        inv_inertia_v = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
+        inv_inertia_o = self.ii_o[t, i_b]
         v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
         v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
         lam_t = self.lam_table[t, it, i_b]
         lam_a = self.lam_arm[t, it, i_b]
         zero = vec3(0.0)
         inv_mass_o = 1.0 / mass
-        count_t, points_t, depths_t, n_t = self.table_contact.geometry(
-            t, i_b, pos_o, rot_o, self.table_top
+        count_t = self.t_count[t, i_b]
+        points_t, depths_t, n_t = (
+            self.t_points[t, i_b],
+            self.t_depths[t, i_b],
+            self.t_normal[t, i_b],
         )
         if count_t > 0:
             v_o, w_o, _v, _w, lam_t = _manifold_sweep(
@@ -446,9 +503,9 @@ class PushRollout:
                 self.p.solver, ti.static(self.smoothing),
             )  # fmt: skip
         if ti.static(self.simulate_vehicle):
-            count_a, points_a, depths_a, n_a = self._arm_geometry(
-                t, i_b, pos_v, rot_v, pos_o, rot_o
-            )
+            count_a = self.a_count[t, i_b]
+            points_a, depths_a = self.a_points[t, i_b], self.a_depths[t, i_b]
+            n_a, inv_inertia_v = self.a_normal[t, i_b], self.ii_v[t, i_b]
             if count_a > 0:
                 v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
                     v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
