@@ -1,19 +1,20 @@
 """`PushRollout`: the vehicle, its arm and the object on the table as a differentiable rollout.
 
 One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`), so
-Taichi's reverse-mode kernels of each substep's laws give exact adjoints of the discrete dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py).
-The laws are those of `World.advance`: `dynamics.vehicle_forces` and `object_forces` (what
-`apply_rotors_and_forces` computes, with the object's mass a per-env parameter here), the contact
-manifolds of `scene.collide_env` and the sequential-impulse sweeps of `ContactSet.solve`, then
-semi-implicit Euler. A segment runs forward as one launch (`run`, not differentiated), whose
-parts write every intermediate the reverse pass reads; the reverse pass runs three kernels per
-substep, the adjoints of `forces`, `sweep` (once per solver iteration) and `integrate`, each small
-enough to compile quickly in reverse mode.
+Taichi's reverse-mode kernels of each substep's laws give exact adjoints of the discrete
+dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py). The
+laws are those of `World.advance`: `dynamics.vehicle_forces` and `object_forces` (what
+`apply_rotors_and_forces` computes, with the object's mass a per-env parameter here), the
+contact manifolds of `scene.collide_env` and the sequential-impulse sweeps of
+`ContactSet.solve`, then semi-implicit Euler. A segment runs forward as one launch (`run`, not differentiated), whose
+parts write every intermediate the reverse pass reads; the reverse pass runs four kernels per
+substep, the adjoints of `forces`, `contacts` (the contact geometry, once per substep), `sweep`
+(once per solver iteration) and `integrate`, each small enough to compile quickly in reverse mode.
 
 Contacts. Two manifolds are simulated, in the forward solver's order: the object on the table top
 and the arm (capsule 0) on the object. Their topology is split from their geometry:
 `_classify` (not differentiated) runs the forward narrow phase on the state of substep t and
-records its discrete choices (which points, of which kind, from which features); `sweep`
+records its discrete choices (which points, of which kind, from which features); `contacts`
 recomputes every point and depth from the state with those choices held fixed, with the forward
 formulas (`diff_topology.py`, `collide.capsule_box_topology`), so the poses receive gradients
 through the contact geometry. Every other pair of shapes (the cage, the feet, the arm on the
@@ -375,9 +376,9 @@ class PushRollout:
     @ti.kernel
     def run(self, steps: ti.i32, mode: ti.i32):
         """Substeps 0 .. steps - 1 of the segment forward, in one launch: per env and substep
-        `classify`, `forces`, the solver's sweeps and `integrate`, which write every field the
-        reverse pass reads (`substep_grad`: the adjoints of forces, sweep and integrate, one
-        launch each per substep). Not differentiated itself."""
+        `classify`, `forces`, `contacts`, the solver's sweeps and `integrate`, which write every
+        field the reverse pass reads (`substep_grad`: their adjoints but classify's, one launch
+        each per substep). Not differentiated itself."""
         ti.loop_config(serialize=self.serial)
         for i_b in range(self.num_envs):
             for t in range(steps):
@@ -390,7 +391,7 @@ class PushRollout:
 
     def substep_grad(self, t: int, mode: int) -> None:
         """The adjoint of substep t (after `run` wrote the segment's fields): the reverse-mode
-        kernels of `integrate`, each `sweep` and `forces`."""
+        kernels of `integrate`, each `sweep`, `contacts` and `forces`."""
         self.integrate.grad(t)
         for sweep in reversed(range(self.p.solver.iterations)):
             self.sweep.grad(t, sweep)
