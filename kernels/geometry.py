@@ -4,8 +4,9 @@ algebra written out per component.
 `dot3`, `cross3`, `norm3`, `norm_sq3`, `mat_vec`, `mat_t_vec`, `mat_t_mat`, `mat2_vec` and
 `mat4_vec` give the results of Taichi's `a.dot(b)`, `a.cross(b)`, `a.norm()`, `a.norm_sqr()`,
 `m @ v`, `m.transpose() @ v` and `a.transpose() @ b` (3-vectors and 3x3 matrices) and of `m @ v`
-for 2x2 and 4x4 matrices, with the same operations in the same order (up to the sign of a zero), but
-cost a third of the compile time: Taichi's own are generic Python functions that its frontend
+for 2x2 and 4x4 matrices, with the same operations in the same order (in float32 under fast math
+the compiler may order them differently, so results agree to rounding), but cost a third of the
+compile time: Taichi's own are generic Python functions that its frontend
 transforms again at every call, with a zero-initialised accumulator per element (measured:
 a kernel of 60 matrix-vector products and dot products took 1.17 s against 0.41 s to build
 from a warm cache).
