@@ -140,7 +140,8 @@ class PushRollout:
         self.motor_alpha = params.motor_alpha()
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.table_top = 2.0 * params.table_half[2]
-        # the room's planes and the vehicle's capsules as fields: classify loops over them
+        # the room's planes and the vehicle's capsules as fields (named as World's, for
+        # scene.capsule): classify loops over them
         self.room = ti.Vector.field(4, float, shape=NUM_PLANES)  # (normal, offset)
         self.capsules = params.vehicle_capsules()  # the arm (0), then the feet
         self.num_capsules = len(self.capsules)
@@ -288,9 +289,7 @@ class PushRollout:
                 bound = vec3(self.vehicle_half_bound)
                 if scene.box_gap(pos_v, bound, c_b, rot_b, half_b) < margin:
                     for cap in range(self.num_capsules):
-                        cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
-                        cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
-                        radius = self.capsule_r[cap]
+                        cap_a, cap_b, radius = scene.capsule(self, pos_v, rot_v, cap)
                         reach = (0.5 * norm3(cap_b - cap_a) + radius) / ti.sqrt(3.0)
                         centre = 0.5 * (cap_a + cap_b)
                         if scene.box_gap(centre, vec3(reach), c_b, rot_b, half_b) < margin:
@@ -317,10 +316,9 @@ class PushRollout:
                         0
                     ]
                     for cap in range(self.num_capsules):
-                        cap_a = pos_v + mat_vec(rot_v, self.capsule_a[cap])
-                        cap_b = pos_v + mat_vec(rot_v, self.capsule_b[cap])
+                        cap_a, cap_b, radius = scene.capsule(self, pos_v, rot_v, cap)
                         other += collide.capsule_halfspace(
-                            cap_a, cap_b, self.capsule_r[cap], normal, plane[3], margin
+                            cap_a, cap_b, radius, normal, plane[3], margin
                         )[0]
         if other > 0:
             self.unsupported[i_b] += 1
