@@ -31,14 +31,12 @@ Packed layouts (per env, float of the process's precision, W frame, SI units):
 
 import math
 
-from . import collide, diff_topology, dynamics, scene
-from . import contact_laws as law
-from .backend import params_arg, ti
+from . import collide, diff_solver, diff_topology, dynamics, scene
+from .backend import ti
 from .constants import NUM_PLANES
 from .geometry import (
     dot3,
     inv_inertia_world,
-    mat2_vec,
     mat3,
     mat_t_vec,
     mat_vec,
@@ -48,7 +46,7 @@ from .geometry import (
     vec3,
     vec4,
 )
-from .params import SolverParams, WorldParams
+from .params import WorldParams
 
 STATE_SIZE = 30
 INPUT_SIZE = 7
@@ -83,7 +81,7 @@ class PushRollout:
         serial: bool = False,
     ):
         self.num_envs = num_envs
-        self.smoothing = float(smoothing)  # the contact laws' temperature (`_manifold_sweep`)
+        self.smoothing = float(smoothing)  # the contact laws' temperature (diff_solver.py)
         self.segment = segment
         self.p = params
         self.simulate_vehicle = simulate_vehicle
@@ -106,26 +104,21 @@ class PushRollout:
         self.mu = ti.field(float, shape=n, needs_grad=True)
         self.mass = ti.field(float, shape=n, needs_grad=True)
         # velocities and accumulated impulses before each solver sweep: [K, sweeps + 1, N]
-        sweeps = dict(shape=(k, params.solver.iterations + 1, n), needs_grad=True)
-        self.s_v_vel = ti.Vector.field(3, float, **sweeps)
-        self.s_v_omega = ti.Vector.field(3, float, **sweeps)
-        self.s_o_vel = ti.Vector.field(3, float, **sweeps)
-        self.s_o_omega = ti.Vector.field(3, float, **sweeps)
+        # (the adjoints of the first and last are those of `forces` and `integrate`)
+        sweeps = dict(shape=(k, params.solver.iterations + 1, n))
+        self.s_v_vel = ti.Vector.field(3, float, needs_grad=True, **sweeps)
+        self.s_v_omega = ti.Vector.field(3, float, needs_grad=True, **sweeps)
+        self.s_o_vel = ti.Vector.field(3, float, needs_grad=True, **sweeps)
+        self.s_o_omega = ti.Vector.field(3, float, needs_grad=True, **sweeps)
         self.lam_table = ti.Vector.field(LAM_TABLE, float, **sweeps)
         self.lam_arm = ti.Vector.field(LAM_ARM, float, **sweeps)
-        # each substep's contact geometry and world inverse inertias (`contacts`), read by every
-        # sweep: computed once per substep, not once per sweep, forward and in reverse
-        rows = dict(shape=(k, n), needs_grad=True)
-        self.t_points = ti.Matrix.field(diff_topology.MAX_POINTS, 3, float, **rows)  # W, m
-        self.t_depths = ti.Vector.field(diff_topology.MAX_POINTS, float, **rows)  # m
-        self.t_normal = ti.Vector.field(3, float, **rows)  # table -> object
-        self.a_points = ti.Matrix.field(ARM_POINTS, 3, float, **rows)
-        self.a_depths = ti.Vector.field(ARM_POINTS, float, **rows)
-        self.a_normal = ti.Vector.field(3, float, **rows)  # object -> vehicle
-        self.ii_o = ti.Matrix.field(3, 3, float, **rows)  # object, 1 / (kg m^2), W
-        self.ii_v = ti.Matrix.field(3, 3, float, **rows)  # vehicle
-        self.t_count = ti.field(ti.i32, shape=(k, n))
-        self.a_count = ti.field(ti.i32, shape=(k, n))
+        # each substep's solver rows (`contacts`), read by every sweep: the object on the table
+        # (a: the object, b: the table, static), the arm on the object (a: the vehicle, b: the
+        # object)
+        self.table_rows = diff_solver.ManifoldRows(
+            diff_topology.MAX_POINTS, k, n, params.solver, smoothing
+        )
+        self.arm_rows = diff_solver.ManifoldRows(ARM_POINTS, k, n, params.solver, smoothing)
         # topology of each substep (classify)
         self.table_contact = diff_topology.ObjectTableTopology(k, n)
         self.arm_kind = ti.field(ti.i32, shape=(k, n))
@@ -215,21 +208,11 @@ class PushRollout:
             if t < steps:
                 self.command.grad[t, i_b] = vec4(0.0)
                 self.force.grad[t, i_b] = vec3(0.0)
-                for it in range(self.p.solver.iterations + 1):
-                    self.s_v_vel.grad[t, it, i_b] = vec3(0.0)
-                    self.s_v_omega.grad[t, it, i_b] = vec3(0.0)
-                    self.s_o_vel.grad[t, it, i_b] = vec3(0.0)
-                    self.s_o_omega.grad[t, it, i_b] = vec3(0.0)
-                    self.lam_table.grad[t, it, i_b] = ti.Vector.zero(float, LAM_TABLE)
-                    self.lam_arm.grad[t, it, i_b] = ti.Vector.zero(float, LAM_ARM)
-                self.t_points.grad[t, i_b] = ti.Matrix.zero(float, diff_topology.MAX_POINTS, 3)
-                self.t_depths.grad[t, i_b] = ti.Vector.zero(float, diff_topology.MAX_POINTS)
-                self.t_normal.grad[t, i_b] = vec3(0.0)
-                self.a_points.grad[t, i_b] = ti.Matrix.zero(float, ARM_POINTS, 3)
-                self.a_depths.grad[t, i_b] = ti.Vector.zero(float, ARM_POINTS)
-                self.a_normal.grad[t, i_b] = vec3(0.0)
-                self.ii_o.grad[t, i_b] = mat3(0.0)
-                self.ii_v.grad[t, i_b] = mat3(0.0)
+                last = ti.static(self.p.solver.iterations)  # integrate's adjoints add up here
+                self.s_v_vel.grad[t, last, i_b] = vec3(0.0)
+                self.s_v_omega.grad[t, last, i_b] = vec3(0.0)
+                self.s_o_vel.grad[t, last, i_b] = vec3(0.0)
+                self.s_o_omega.grad[t, last, i_b] = vec3(0.0)
             if t == 0:
                 self.mu.grad[i_b] = 0.0
                 self.mass.grad[i_b] = 0.0
@@ -389,10 +372,10 @@ class PushRollout:
 
     def substep_grad(self, t: int, mode: int) -> None:
         """The adjoint of substep t (after `run` wrote the segment's fields): the reverse-mode
-        kernels of `integrate`, each `sweep`, `contacts` and `forces`."""
+        kernel of `integrate`, the solver's adjoint (`solve_grad`), the reverse-mode kernels of
+        `contacts` and `forces`."""
         self.integrate.grad(t)
-        for sweep in reversed(range(self.p.solver.iterations)):
-            self.sweep.grad(t, sweep)
+        self.solve_grad(t)
         self.contacts.grad(t)
         self.forces.grad(t, mode)
 
@@ -448,75 +431,108 @@ class PushRollout:
     def _contacts(self, t, i_b):
         """Env i_b's part of `contacts`."""
         mass = self.mass[i_b]
+        inv_mass_o = 1.0 / mass
         pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
         rot_o = quat_to_mat(self.o_quat[t, i_b])
         inertia_o = ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass)
-        self.ii_o[t, i_b] = inv_inertia_world(rot_o, 1.0 / inertia_o)
+        ii_o = inv_inertia_world(rot_o, 1.0 / inertia_o)  # 1 / (kg m^2), W
         count_t, points_t, depths_t, n_t = self.table_contact.geometry(
             t, i_b, pos_o, rot_o, self.table_top
         )
-        self.t_count[t, i_b] = count_t
-        self.t_points[t, i_b] = points_t
-        self.t_depths[t, i_b] = depths_t
-        self.t_normal[t, i_b] = n_t
+        self.table_rows.prepare(
+            t, i_b, count_t, points_t, depths_t, n_t, pos_o, vec3(0.0), inv_mass_o, 0.0,
+            ii_o, mat3(0.0), self.mu[i_b],
+        )  # fmt: skip
         if ti.static(self.simulate_vehicle):
             rot_v = quat_to_mat(self.v_quat[t, i_b])
-            self.ii_v[t, i_b] = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
+            ii_v = inv_inertia_world(rot_v, 1.0 / ti.Vector(self.p.vehicle_inertia))
             count_a, points_a, depths_a, n_a = self._arm_geometry(
                 t, i_b, pos_v, rot_v, pos_o, rot_o
             )
-            self.a_count[t, i_b] = count_a
-            self.a_points[t, i_b] = points_a
-            self.a_depths[t, i_b] = depths_a
-            self.a_normal[t, i_b] = n_a
-
-    @ti.kernel
-    def sweep(self, t: ti.i32, it: ti.i32):
-        """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds."""
-        ti.loop_config(serialize=self.serial)
-        for i_b in range(self.num_envs):
-            self._sweep(t, it, i_b)
+            self.arm_rows.prepare(
+                t, i_b, count_a, points_a, depths_a, n_a, pos_v, pos_o,
+                1.0 / self.p.vehicle_mass, inv_mass_o, ii_v, ii_o, self.p.mu_vehicle_object,
+            )  # fmt: skip
 
     @ti.func
     def _sweep(self, t, it, i_b):
-        """Env i_b's part of `sweep`."""
-        mass = self.mass[i_b]
-        pos_o, pos_v = self.o_pos[t, i_b], self.v_pos[t, i_b]
-        inv_inertia_o = self.ii_o[t, i_b]
+        """Sweep `it` of ContactSet.solve over the object-table and arm-object manifolds, on
+        the substep's rows (env i_b)."""
         v_v, w_v = self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b]
         v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
         lam_t = self.lam_table[t, it, i_b]
         lam_a = self.lam_arm[t, it, i_b]
-        zero = vec3(0.0)
-        inv_mass_o = 1.0 / mass
-        count_t = self.t_count[t, i_b]
-        points_t, depths_t, n_t = (
-            self.t_points[t, i_b],
-            self.t_depths[t, i_b],
-            self.t_normal[t, i_b],
-        )
+        count_t = self.table_rows.count[t, i_b]
         if count_t > 0:
-            v_o, w_o, _v, _w, lam_t = _manifold_sweep(
-                v_o, w_o, zero, zero, inv_mass_o, 0.0, inv_inertia_o, mat3(0.0),
-                pos_o, zero, count_t, points_t, depths_t, n_t, self.mu[i_b], lam_t,
-                self.p.solver, ti.static(self.smoothing),
-            )  # fmt: skip
+            rows_t = self.table_rows.rows[t, i_b]
+            v_o, w_o, _v, _w, lam_t = self.table_rows.sweep(
+                rows_t, count_t, v_o, w_o, vec3(0.0), vec3(0.0), lam_t
+            )
         if ti.static(self.simulate_vehicle):
-            count_a = self.a_count[t, i_b]
-            points_a, depths_a = self.a_points[t, i_b], self.a_depths[t, i_b]
-            n_a, inv_inertia_v = self.a_normal[t, i_b], self.ii_v[t, i_b]
+            count_a = self.arm_rows.count[t, i_b]
             if count_a > 0:
-                v_v, w_v, v_o, w_o, lam_a = _manifold_sweep(
-                    v_v, w_v, v_o, w_o, 1.0 / self.p.vehicle_mass, inv_mass_o,
-                    inv_inertia_v, inv_inertia_o, pos_v, pos_o, count_a, points_a, depths_a, n_a,
-                    self.p.mu_vehicle_object, lam_a, self.p.solver, ti.static(self.smoothing),
-                )  # fmt: skip
+                rows_a = self.arm_rows.rows[t, i_b]
+                v_v, w_v, v_o, w_o, lam_a = self.arm_rows.sweep(
+                    rows_a, count_a, v_v, w_v, v_o, w_o, lam_a
+                )
         self.s_v_vel[t, it + 1, i_b] = v_v
         self.s_v_omega[t, it + 1, i_b] = w_v
         self.s_o_vel[t, it + 1, i_b] = v_o
         self.s_o_omega[t, it + 1, i_b] = w_o
         self.lam_table[t, it + 1, i_b] = lam_t
         self.lam_arm[t, it + 1, i_b] = lam_a
+
+    @ti.kernel
+    def solve_grad(self, t: ti.i32):
+        """The adjoint of substep t's solver sweeps (diff_solver.ManifoldRows.sweep_adjoint,
+        written by hand), last sweep first: from the adjoints of the solved velocities (what
+        `integrate`'s reverse mode left) to those of the velocities before contact and of the
+        rows, which `contacts`' reverse mode then reads."""
+        ti.loop_config(serialize=self.serial)
+        for i_b in range(self.num_envs):
+            self._solve_grad(t, i_b)
+
+    @ti.func
+    def _solve_grad(self, t, i_b):
+        """Env i_b's part of `solve_grad`."""
+        last = ti.static(self.p.solver.iterations)
+        g_vv, g_wv = self.s_v_vel.grad[t, last, i_b], self.s_v_omega.grad[t, last, i_b]
+        g_vo, g_wo = self.s_o_vel.grad[t, last, i_b], self.s_o_omega.grad[t, last, i_b]
+        g_lt = ti.Vector.zero(float, LAM_TABLE)  # the last impulses are read by nothing
+        g_la = ti.Vector.zero(float, LAM_ARM)
+        acc_t = self.table_rows.zero()
+        acc_a = self.arm_rows.zero()
+        count_t = self.table_rows.count[t, i_b]
+        count_a = self.arm_rows.count[t, i_b]
+        rows_t = self.table_rows.rows[t, i_b]
+        rows_a = self.arm_rows.rows[t, i_b]
+        zero = vec3(0.0)
+        for back in range(last):
+            it = last - 1 - back
+            v_o, w_o = self.s_o_vel[t, it, i_b], self.s_o_omega[t, it, i_b]
+            lam_t = self.lam_table[t, it, i_b]
+            v_o1, w_o1 = v_o, w_o  # the object's velocities between the two manifolds
+            if ti.static(self.simulate_vehicle):
+                if count_a > 0:
+                    if count_t > 0:
+                        v_o1, w_o1, _v, _w, _lam = self.table_rows.sweep(
+                            rows_t, count_t, v_o, w_o, zero, zero, lam_t
+                        )
+                    g_vv, g_wv, g_vo, g_wo, g_la = self.arm_rows.sweep_adjoint(
+                        rows_a, count_a, self.s_v_vel[t, it, i_b], self.s_v_omega[t, it, i_b],
+                        v_o1, w_o1, self.lam_arm[t, it, i_b], g_vv, g_wv, g_vo, g_wo, g_la, acc_a,
+                    )  # fmt: skip
+            if count_t > 0:
+                g_vo, g_wo, _gv, _gw, g_lt = self.table_rows.sweep_adjoint(
+                    rows_t, count_t, v_o, w_o, zero, zero, lam_t, g_vo, g_wo, zero, zero, g_lt,
+                    acc_t,
+                )  # fmt: skip
+        self.s_v_vel.grad[t, 0, i_b] = g_vv
+        self.s_v_omega.grad[t, 0, i_b] = g_wv
+        self.s_o_vel.grad[t, 0, i_b] = g_vo
+        self.s_o_omega.grad[t, 0, i_b] = g_wo
+        self.table_rows.rows.grad[t, i_b] = acc_t
+        self.arm_rows.rows.grad[t, i_b] = acc_a
 
     @ti.kernel
     def integrate(self, t: ti.i32):
@@ -631,109 +647,3 @@ def _closest_t(a_l: vec3, ab: vec3, clamp: vec3, half: vec3, offset):
             num += (a_l[c] - clamp[c] * half[c]) * ab[c]
     den = ti.max(_clamped_length_sq(ab, clamp), SAFE_NORM_SQ)
     return -num / den + offset
-
-
-@ti.func
-def _manifold_sweep(
-    v_a, w_a, v_b, w_b, im_a, im_b, ii_a, ii_b, pos_a, pos_b,
-    count, points, depths, n, mu, lam, solver: params_arg(SolverParams), smoothing: ti.template(),
-):  # fmt: skip
-    """One sweep of ContactSet.solve over one manifold (normal n from body b to body a) with the
-    bodies' velocities and the accumulated impulses `lam` (per point normal, then tangent 2,
-    twist 1) as values: returns them updated. Body b is static when its inverse mass and inertia
-    are zero. The rows' masses and arms are those of ContactSet._prepare, from the same formulas.
-
-    smoothing (a Python float, 0: the forward simulator's laws) is a temperature tau: the normal
-    clamp max(x, 0) becomes s softplus(x / s) with s = tau m_n g dt (the row's mass m_n against
-    1 g for one substep), and the Coulomb disc's projection lambda_t / max(r, 1) (r = |lambda_t| /
-    (mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1); the twist clamp stays hard."""
-    num = ti.static(points.n)
-    inv_mass_sum = im_a + im_b
-    centre = vec3(0.0)
-    for k in ti.static(range(num)):
-        if k < count:
-            centre += diff_topology.row(points, k)
-    centre /= count
-    spread = 0.0
-    for k in ti.static(range(num)):
-        if k < count:
-            spread += diff_topology.safe_norm(diff_topology.row(points, k) - centre)
-    twist_radius = (2.0 / 3.0) * spread / count
-    t1, t2 = law.tangent_basis(n)
-    rx1_a, ang1_a = law.angular_row(ii_a, centre - pos_a, t1)
-    rx1_b, ang1_b = law.angular_row(ii_b, centre - pos_b, t1)
-    rx2_a, ang2_a = law.angular_row(ii_a, centre - pos_a, t2)
-    rx2_b, ang2_b = law.angular_row(ii_b, centre - pos_b, t2)
-    mass_t = law.tangent_mass(
-        inv_mass_sum, rx1_a, ang1_a, rx1_b, ang1_b, rx2_a, ang2_a, rx2_b, ang2_b
-    )
-    twist_a = mat_vec(ii_a, n)
-    twist_b = mat_vec(ii_b, n)
-    mass_twist = 1.0 / ti.max(dot3(n, twist_a + twist_b), 1e-12)
-    out = lam
-    total = 0.0
-    for k in ti.static(range(num)):
-        if k < count:
-            p = diff_topology.row(points, k)
-            rx_a, ang_a = law.angular_row(ii_a, p - pos_a, n)
-            rx_b, ang_b = law.angular_row(ii_b, p - pos_b, n)
-            mass_n = 1.0 / law.row_mass_inverse(inv_mass_sum, rx_a, ang_a, rx_b, ang_b)
-            bias = law.normal_bias(
-                depths[k],
-                solver.substep,
-                solver.baumgarte,
-                solver.penetration_slop,
-                solver.max_depenetration_speed,
-            )
-            v_n = dot3(n, v_a - v_b) + dot3(rx_a, w_a) - dot3(rx_b, w_b)
-            raw = out[k] + mass_n * (bias - v_n)
-            lam_k = ti.max(raw, 0.0)
-            if ti.static(smoothing > 0.0):
-                scale = smoothing * mass_n * SMOOTHING_GRAVITY * solver.substep
-                lam_k += scale * ti.log(1.0 + ti.exp(-ti.abs(raw) / scale))
-            d = lam_k - out[k]
-            v_a = v_a + (d * im_a) * n
-            w_a = w_a + d * ang_a
-            v_b = v_b - (d * im_b) * n
-            w_b = w_b - d * ang_b
-            out[k] = lam_k
-            total += lam_k
-    v_t = law.vec2(
-        dot3(t1, v_a - v_b) + dot3(rx1_a, w_a) - dot3(rx1_b, w_b),
-        dot3(t2, v_a - v_b) + dot3(rx2_a, w_a) - dot3(rx2_b, w_b),
-    )
-    lam_t = law.vec2(out[num], out[num + 1])
-    lam_t_new = diff_topology.project_to_cone(lam_t - mat2_vec(mass_t, v_t), mu, total)
-    if ti.static(smoothing > 0.0):
-        lam_t_new = _soft_project_to_cone(lam_t - mat2_vec(mass_t, v_t), mu * total, smoothing)
-    d_t = lam_t_new - lam_t
-    v_a = v_a + (d_t[0] * im_a) * t1
-    w_a = w_a + d_t[0] * ang1_a
-    v_b = v_b - (d_t[0] * im_b) * t1
-    w_b = w_b - d_t[0] * ang1_b
-    v_a = v_a + (d_t[1] * im_a) * t2
-    w_a = w_a + d_t[1] * ang2_a
-    v_b = v_b - (d_t[1] * im_b) * t2
-    w_b = w_b - d_t[1] * ang2_b
-    spin = dot3(n, w_a) - dot3(n, w_b)
-    limit = mu * total * twist_radius
-    lam_twist = out[num + 2]
-    lam_twist_new = ti.min(ti.max(lam_twist - mass_twist * spin, -limit), limit)
-    w_a = w_a + (lam_twist_new - lam_twist) * twist_a
-    w_b = w_b - (lam_twist_new - lam_twist) * twist_b
-    out[num] = lam_t_new[0]
-    out[num + 1] = lam_t_new[1]
-    out[num + 2] = lam_twist_new
-    return v_a, w_a, v_b, w_b, out
-
-
-SMOOTHING_GRAVITY = 9.81  # m/s^2, the normal smoothing's impulse unit (with the row mass and dt)
-
-
-@ti.func
-def _soft_project_to_cone(lambda_t, limit, tau: ti.template()):
-    """lambda_t / smoothmax(r, 1), r = |lambda_t| / limit, smoothmax(a, b) = max(a, b) +
-    tau log(1 + exp(-|a - b| / tau)): the disc projection with its corner at r = 1 rounded."""
-    r = diff_topology.safe_norm(lambda_t) / ti.max(limit, 1e-12)
-    soft = ti.max(r, 1.0) + tau * ti.log(1.0 + ti.exp(-ti.abs(r - 1.0) / tau))
-    return lambda_t / soft

@@ -168,11 +168,11 @@ def flight(sim: SimConfig, hover_thrust: float, mode: str) -> dict:
     }
 
 
-def _push(vehicle, thrust, cube, command, mu, sim, assets, smoothing=0.0):
+def _push(vehicle, thrust, cube, command, mu, sim, assets, smoothing=0.0, mass=None):
     """`rollout_push` of ARM_ENVS envs in segments of ARM_SEGMENT substeps."""
     return rollout_push(
-        vehicle, thrust, cube, command, mu, sim=sim, assets=assets, smoothing=smoothing,
-        segment=ARM_SEGMENT,
+        vehicle, thrust, cube, command, mu, object_mass=mass, sim=sim, assets=assets,
+        smoothing=smoothing, segment=ARM_SEGMENT,
     )  # fmt: skip
 
 
@@ -200,8 +200,9 @@ def _arm_push_start(sim: SimConfig, assets, params):
 
 def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     """The vehicle pushing the object with its arm: the gradient of the object's final x + 0.3 y
-    with respect to every substep's velocity command, the friction and the initial states, along
-    random directions, against central differences (the directions batched as envs)."""
+    with respect to every substep's velocity command, the friction, the object's mass and both
+    bodies' initial states, along random directions, against central differences (the
+    directions batched as envs)."""
     params = world_params(assets, sim)
     vehicle, thrust, cube = _arm_push_start(sim, assets, params)
     steps = ARM_CHECKED
@@ -210,6 +211,10 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     d_mu = torch.randn(DIRECTIONS, generator=generator, dtype=torch.float64) * 0.1
     d_vehicle = torch.zeros(DIRECTIONS, 13, dtype=torch.float64)
     d_vehicle[:, 7:9] = torch.randn(DIRECTIONS, 2, generator=generator, dtype=torch.float64) * 0.1
+    d_mass = torch.randn(DIRECTIONS, generator=generator, dtype=torch.float64) * 0.1  # kg
+    d_cube = torch.zeros(DIRECTIONS, 13, dtype=torch.float64)  # position x, y and velocity x, y
+    d_cube[:, [0, 1, 7, 8]] = torch.randn(DIRECTIONS, 4, generator=generator, dtype=torch.float64)
+    d_cube[:, [0, 1, 7, 8]] *= torch.tensor([1e-3, 1e-3, 0.1, 0.1], dtype=torch.float64)
     signs = torch.cat([torch.zeros(1), torch.ones(DIRECTIONS), -torch.ones(DIRECTIONS)])
     signs = signs.to(torch.float64) * EPS
     index = torch.cat([torch.zeros(1, dtype=torch.long), torch.arange(DIRECTIONS).repeat(2)])
@@ -217,15 +222,18 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     command = base + (signs[:, None, None] * d_command[index]).transpose(0, 1)
     mu = ARM_MU + signs * d_mu[index]
     vehicle_state = vehicle + signs[:, None] * d_vehicle[index]
+    mass = params.object_mass + signs * d_mass[index]
+    cube_state = cube + signs[:, None] * d_cube[index]
     n = len(signs)
-    for x in (command, mu, vehicle_state):
+    checked = (command, mu, vehicle_state, mass, cube_state)
+    for x in checked:
         x.requires_grad_(True)
 
-    def push(command, mu, vehicle_state):
-        thrusts, cubes = thrust.expand(n, 4), cube.expand(n, 13)
-        return _push(vehicle_state, thrusts, cubes, command, mu, sim, assets, smoothing)
+    def push(command, mu, vehicle_state, mass, cube_state):
+        thrusts = thrust.expand(n, 4)
+        return _push(vehicle_state, thrusts, cube_state, command, mu, sim, assets, smoothing, mass)
 
-    traj = push(command, mu, vehicle_state)
+    traj = push(*checked)
     objective = traj.object[-1, :, 0] + 0.3 * traj.object[-1, :, 1]
     objective[0].backward()
     fd = (objective[1 : 1 + DIRECTIONS] - objective[1 + DIRECTIONS :]).detach() / (2 * EPS)
@@ -233,15 +241,18 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
         (command.grad[:, 0][None] * d_command).sum((1, 2))
         + mu.grad[0] * d_mu
         + (vehicle_state.grad[0][None] * d_vehicle).sum(1)
+        + mass.grad[0] * d_mass
+        + (cube_state.grad[0][None] * d_cube).sum(1)
     )
-    grads = (command.grad, mu.grad, vehicle_state.grad)
+    grads = tuple(x.grad for x in checked)
     # The same gradients again, with another rollout of the same kernels run between the forward
     # and the backward pass: the backward pass above found the last segment in the fields and
     # did not rerun it; this one must rerun it.
-    inputs = [x.detach().clone().requires_grad_(True) for x in (command, mu, vehicle_state)]
+    inputs = [x.detach().clone().requires_grad_(True) for x in checked]
     again = push(*inputs)
     with torch.no_grad():
-        push(inputs[0].detach() * 0.5, inputs[1].detach() + 0.1, inputs[2].detach())
+        other = [x.detach() for x in inputs]
+        push(other[0] * 0.5, other[1] + 0.1, *other[2:])
     (again.object[-1, 0, 0] + 0.3 * again.object[-1, 0, 1]).backward()
     rerun_diff = max(
         ((a.grad - g).abs().max() / g.abs().max().clamp_min(1e-300)).item()
@@ -251,6 +262,7 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
         "rerun_rel_diff": rerun_diff,
         "object_moved": (traj.object[-1, 0, 0] - cube[0, 0]).item(),
         "grad_mu": mu.grad[0].item(),
+        "grad_mass": mass.grad[0].item(),
         "grad_command_x_first": command.grad[0, 0, 0].item(),
         "ad": ad.tolist(),
         "fd": fd.tolist(),

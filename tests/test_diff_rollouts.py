@@ -161,10 +161,10 @@ def test_gradients_are_finite_over_random_rollouts_with_contacts():
 @pytest.mark.slow
 def test_arm_push_gradients_against_finite_differences():
     """The vehicle pushing the object with its arm (kernels/diff_push.py): the object's final
-    position against every substep's velocity command, the friction and the vehicle's velocity,
-    through checkpointed segments (16, 16, 8 substeps). Slow: the kernels of the vehicle, the
-    arm contact and the object, plain and smoothed, compile in float64 in about 80 s (16 s with
-    a warm kernel cache)."""
+    position against every substep's velocity command, the friction, the object's mass, the
+    vehicle's velocity and the object's position and velocity, through checkpointed segments
+    (16, 16, 8 substeps). Slow: the kernels of the vehicle, the arm contact and the object,
+    plain and smoothed, compile in float64 in about 95 s (16 s with a warm kernel cache)."""
     run = subprocess.run(
         [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
         check=True,
@@ -179,6 +179,7 @@ def test_arm_push_gradients_against_finite_differences():
     assert push["finite"]
     assert push["rel_err_fd"] < 1e-6
     assert push["grad_mu"] < 0  # more friction, a shorter push
+    assert push["grad_mass"] < 0  # a heavier object, a shorter push
     # the last segment rerun (another rollout ran in between) gives the same gradients
     assert push["rerun_rel_diff"] < 1e-9
     smoothed = json.loads(run.stdout.strip().splitlines()[-1])["arm_push_smoothed"]
