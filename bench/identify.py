@@ -56,10 +56,12 @@ def _fit_file(path: Path) -> None:
 def first_fits(frictions: list[float], noise: float) -> list[dict]:
     """The first fit of a fresh process per friction, from an observation file (so that every
     kernel is loaded inside the fit: the case of `aerialpush identify --observed FILE`), with
-    the kernel cache as this process left it (warm)."""
+    with a warm kernel cache: one untimed fit process first writes every kernel of the fit to
+    the cache (Taichi writes it when a process ends, so this process's kernels may not be there
+    yet)."""
     rows = []
     with tempfile.TemporaryDirectory() as folder:
-        for mu in frictions:
+        for k, mu in enumerate([frictions[0], *frictions]):
             path = Path(folder) / f"push_{mu:g}.npz"
             save_observation(simulate_observation(mu, noise=noise, seed=1), path)
             env = dict(os.environ, OMP_NUM_THREADS="1")
@@ -67,6 +69,8 @@ def first_fits(frictions: list[float], noise: float) -> list[dict]:
                 [sys.executable, __file__, "--fit-file", str(path)],
                 check=True, env=env, capture_output=True, text=True,
             )  # fmt: skip
+            if k == 0:
+                continue  # the warm-up
             row = json.loads(run.stdout.strip().splitlines()[-1])
             rows.append({"friction_true": mu, **row})
             print(f"first fit of a process, mu {mu:g}: {row['seconds']:.1f} s", flush=True)

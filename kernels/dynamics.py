@@ -73,9 +73,11 @@ def vehicle_forces(
     collective, torque_body = quadrotor.rotor_wrench(thrust, ti.Matrix(p.alloc))
     b3 = vec3(rot_v[0, 2], rot_v[1, 2], rot_v[2, 2])
     vel_new = vel + dt * (collective / p.vehicle_mass * b3 + g)
-    # Euler's equations in the body frame, then back to W.
-    omega_body += dt * (torque_body - cross3(omega_body, inertia_v * omega_body)) / inertia_v
-    return vel_new, mat_vec(rot_v, omega_body), thrust
+    # Euler's equations in the body frame, then back to W (into a new local, as object_forces)
+    omega_next = (
+        omega_body + dt * (torque_body - cross3(omega_body, inertia_v * omega_body)) / inertia_v
+    )
+    return vel_new, mat_vec(rot_v, omega_next), thrust
 
 
 @ti.func
@@ -89,8 +91,10 @@ def object_forces(p: params_arg(WorldParams), quat, vel, omega, force, mass):
     rot_o = quat_to_mat(quat)
     vel_new = vel + dt * (force / mass + g)
     omega_o = mat_t_vec(rot_o, omega)
-    omega_o -= dt * cross3(omega_o, inertia_o * omega_o) / inertia_o
-    return vel_new, mat_vec(rot_o, omega_o)
+    # a new local, not `omega_o -= ...`: Taichi 1.7.4's reverse mode dropped the adjoint of
+    # `omega` in float32 through the reassigned local (float64 was right)
+    omega_next = omega_o - dt * cross3(omega_o, inertia_o * omega_o) / inertia_o
+    return vel_new, mat_vec(rot_o, omega_next)
 
 
 @ti.func

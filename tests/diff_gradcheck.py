@@ -259,6 +259,9 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
         for a, g in zip(inputs, grads, strict=True)
     )
     return {
+        "base_gradient": torch.cat(
+            [g[0].flatten() if g.dim() < 3 else g[:, 0].flatten() for g in grads]
+        ).tolist(),
         "rerun_rel_diff": rerun_diff,
         "object_moved": (traj.object[-1, 0, 0] - cube[0, 0]).item(),
         "grad_mu": mu.grad[0].item(),
@@ -306,7 +309,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--arm-push"]:
+    if sys.argv[1:] == ["--arm-push-f32"]:  # the same push's gradients in float32
+        print(json.dumps({"arm_push": arm_push(SimConfig(cpu_threads=1), load_assets())}))
+    elif sys.argv[1:] == ["--arm-push"]:
         arm_sim = SimConfig(precision="f64", cpu_threads=1)
         assets = load_assets()
         out = {"arm_push": arm_push(arm_sim, assets)}

@@ -163,8 +163,9 @@ def test_arm_push_gradients_against_finite_differences():
     """The vehicle pushing the object with its arm (kernels/diff_push.py): the object's final
     position against every substep's velocity command, the friction, the object's mass, the
     vehicle's velocity and the object's position and velocity, through checkpointed segments
-    (16, 16, 8 substeps). Slow: the kernels of the vehicle, the arm contact and the object,
-    plain and smoothed, compile in float64 in about 95 s (16 s with a warm kernel cache)."""
+    (16, 16, 8 substeps), and the same gradients in float32 against float64. Slow: the kernels
+    of the vehicle, the arm contact and the object, plain and smoothed in float64 and plain in
+    float32, compile in about 160 s (30 s with a warm kernel cache)."""
     run = subprocess.run(
         [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
         check=True,
@@ -185,6 +186,21 @@ def test_arm_push_gradients_against_finite_differences():
     smoothed = json.loads(run.stdout.strip().splitlines()[-1])["arm_push_smoothed"]
     assert smoothed["finite"] and smoothed["rel_err_fd"] < 1e-6
     assert smoothed["object_moved"] > 0.003
+    # float32: each of the 188 gradients of the base push (commands, friction, both bodies'
+    # states, mass) within 5 % of float64's (max 0.96 % measured), none dropped to zero
+    run32 = subprocess.run(
+        [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push-f32"],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=3000,
+    )
+    single = torch.tensor(
+        json.loads(run32.stdout.strip().splitlines()[-1])["arm_push"]["base_gradient"]
+    )
+    double = torch.tensor(push["base_gradient"])
+    assert single.shape == double.shape == (188,)
+    assert ((single - double).abs() <= 0.05 * double.abs()).all()
 
 
 @pytest.mark.parametrize("smoothing", [-0.1, float("nan"), float("inf"), "0.1"])
