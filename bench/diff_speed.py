@@ -27,7 +27,8 @@ import torch
 
 import aerialpush as ap
 from aerialpush.diff import rollout_cube, rollout_push
-from aerialpush.diff.push import DEFAULT_SEGMENT
+from aerialpush.diff.cube import cube_rollout_kernels
+from aerialpush.diff.push import DEFAULT_SEGMENT, push_rollout_kernels
 from aerialpush.identify import PushProfile
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -59,7 +60,10 @@ def main() -> None:
     sim.set_friction(0.3)
     steps = time_simulator(sim, s, args.repeats)
     # pos, vel, omega (3), quat (4) per substep and env, and their adjoints; f32
-    write(args, forward, backward, steps, 2 * (s + 1) * n * 13 * 4, "diff_speed.json")
+    write(
+        args, forward, backward, steps, 2 * (s + 1) * n * 13 * 4, "diff_speed.json",
+        all_fields=field_bytes(cube_rollout_kernels(n, s)),
+    )  # fmt: skip
 
 
 def measure_push(args) -> None:
@@ -82,7 +86,34 @@ def measure_push(args) -> None:
     steps = time_simulator(sim, s, args.repeats)
     # two bodies' 13 values and 4 rotor thrusts per field substep and env, and their adjoints; f32
     field_substeps = min(s, args.segment) + 1
-    write(args, forward, backward, steps, 2 * field_substeps * n * 30 * 4, "diff_speed_push.json")
+    kernels = push_rollout_kernels(n, args.segment)
+    write(
+        args, forward, backward, steps, 2 * field_substeps * n * 30 * 4, "diff_speed_push.json",
+        all_fields=field_bytes(kernels),
+    )  # fmt: skip
+
+
+def field_bytes(owner) -> int:
+    """Bytes of every Taichi field an object holds (their adjoints included), through the
+    objects it holds (e.g. a PushRollout's solver rows and contact topology)."""
+    total = 0
+    for value in vars(owner).values():
+        if hasattr(value, "to_numpy") and hasattr(value, "snode"):  # a Taichi field
+            for f in (value, getattr(value, "grad", None)):
+                try:
+                    arrays = f.to_numpy()
+                except AttributeError:  # None, or a field without an adjoint
+                    continue
+                total += _nbytes(arrays)
+        elif hasattr(value, "__dict__") and type(value).__module__.startswith("aerialpush"):
+            total += field_bytes(value)
+    return total
+
+
+def _nbytes(array) -> int:
+    if isinstance(array, dict):
+        return sum(_nbytes(a) for a in array.values())
+    return array.nbytes
 
 
 def time_rollout(run, loss, repeats: int) -> tuple[list[float], list[float]]:
@@ -112,7 +143,7 @@ def time_simulator(sim: ap.Simulator, substeps: int, repeats: int) -> list[float
     return steps
 
 
-def write(args, forward, backward, steps, state_bytes: int, name: str) -> None:
+def write(args, forward, backward, steps, state_bytes: int, name: str, all_fields=None) -> None:
     n, s = args.envs, args.substeps
     fwd, bwd, step = (statistics.median(x) for x in (forward[1:], backward[1:], steps))
     result = {
@@ -127,6 +158,7 @@ def write(args, forward, backward, steps, state_bytes: int, name: str) -> None:
         "backward_over_simulator_step": bwd / step,
         "first_call_s (compiles)": {"forward": forward[0], "backward": backward[0]},
         "state_field_bytes": state_bytes,
+        **({} if all_fields is None else {"all_field_bytes": all_fields}),
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
         "load_average": os.getloadavg(),

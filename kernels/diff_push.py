@@ -1,15 +1,16 @@
 """`PushRollout`: the vehicle, its arm and the object on the table as a differentiable rollout.
 
 One segment of K substeps at a time, state stored per substep (`x[t + 1] = f(x[t], u[t])`), so
-Taichi's reverse-mode kernels of each substep's laws give exact adjoints of the discrete
-dynamics; longer rollouts chain segments from checkpoints (aerialpush/diff/segments.py). The
-laws are those of `World.advance`: `dynamics.vehicle_forces` and `object_forces` (what
-`apply_rotors_and_forces` computes, with the object's mass a per-env parameter here), the
-contact manifolds of `scene.collide_env` and the sequential-impulse sweeps of
-`ContactSet.solve`, then semi-implicit Euler. A segment runs forward as one launch (`run`, not differentiated), whose
-parts write every intermediate the reverse pass reads; the reverse pass runs four kernels per
-substep, the adjoints of `forces`, `contacts` (the contact geometry, once per substep), `sweep`
-(once per solver iteration) and `integrate`, each small enough to compile quickly in reverse mode.
+the reverse pass gives exact adjoints of the discrete dynamics; longer rollouts chain segments
+from checkpoints (aerialpush/diff/segments.py). The laws are those of `World.advance`:
+`dynamics.vehicle_forces` and `object_forces` (what `apply_rotors_and_forces` computes, with the
+object's mass a per-env parameter here), the contact manifolds of `scene.collide_env` and the
+sequential-impulse sweeps of `ContactSet.solve`, then semi-implicit Euler. A segment runs
+forward as one launch (`run`, not differentiated), whose parts write every intermediate the
+reverse pass reads. The reverse pass runs four kernels per substep: Taichi's reverse mode of
+`integrate`, the sweeps' adjoint written by hand (`solve_grad`, diff_solver.py), Taichi's
+reverse mode of `contacts` (the contact geometry and the solver's rows, once per substep) and of
+`forces`, each small enough to compile quickly.
 
 Contacts. Two manifolds are simulated, in the forward solver's order: the object on the table top
 and the arm (capsule 0) on the object. Their topology is split from their geometry:

@@ -20,8 +20,8 @@ otherwise; the Coulomb disc's projection lambda_t L / |lambda_t| (L = mu lambda_
 |lambda_t| > L) has the Jacobian (L / |lambda_t|)(1 - u u^T) in lambda_t and u in L; the twist
 clamp passes the adjoint to its limit where it holds. With smoothing (a temperature tau) the
 normal clamp is s softplus(raw / s), s = tau m_n g dt, and the disc's projection
-lambda_t / smoothmax_tau(r, 1) (`kernels/diff_push.py` documents them), each differentiated in
-closed form.
+lambda_t / smoothmax_tau(r, 1) with r = |lambda_t| / L and smoothmax_tau(a, b) = max(a, b) +
+tau log(1 + exp(-|a - b| / tau)), each differentiated in closed form.
 
 Layouts (the process's float, W frame, SI units): body a is pushed along +n, body b along -n;
 a static body b has zero inverse mass and inertia. Impulses `lam` [points + 3]: the normal
@@ -38,20 +38,20 @@ SMOOTHING_GRAVITY = 9.81  # m/s^2, the normal smoothing's impulse unit (with the
 
 
 @ti.func
-def _row(m, k: ti.template()):
-    """Row k of a [*, 3] matrix as a vec3."""
+def _row(m, k):
+    """Row k (static or dynamic) of a [*, 3] matrix as a vec3."""
     return vec3(m[k, 0], m[k, 1], m[k, 2])
 
 
 @ti.func
-def _add_row(m: ti.template(), k: ti.template(), v):
+def _add_row(m: ti.template(), k, v):
     """m[k, :] += v for a [*, 3] matrix held by reference."""
     for c in ti.static(range(3)):
         m[k, c] += v[c]
 
 
 @ti.func
-def _set_row(m: ti.template(), k: ti.template(), v):
+def _set_row(m: ti.template(), k, v):
     for c in ti.static(range(3)):
         m[k, c] = v[c]
 
@@ -202,18 +202,17 @@ class ManifoldRows:
         the velocities (m/s, rad/s) and impulses `lam` after it."""
         num = ti.static(self.points)
         total = 0.0
-        for k in ti.static(range(num)):
-            if k < count:
-                v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
-                raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
-                lam_k = self._normal_clamp(raw, r.mass_n[k])
-                d = lam_k - lam[k]
-                v_a = v_a + (d * r.im_a) * r.n
-                w_a = w_a + d * _row(r.ang_a, k)
-                v_b = v_b - (d * r.im_b) * r.n
-                w_b = w_b - d * _row(r.ang_b, k)
-                lam[k] = lam_k
-                total += lam_k
+        for k in range(count):  # a dynamic loop: its body is built once, not once per point
+            v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
+            raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
+            lam_k = self._normal_clamp(raw, r.mass_n[k])
+            d = lam_k - lam[k]
+            v_a = v_a + (d * r.im_a) * r.n
+            w_a = w_a + d * _row(r.ang_a, k)
+            v_b = v_b - (d * r.im_b) * r.n
+            w_b = w_b - d * _row(r.ang_b, k)
+            lam[k] = lam_k
+            total += lam_k
         lam_t = law.vec2(lam[num], lam[num + 1])
         y = lam_t - mat2_vec(r.mass_t, _tangent_velocity(r, v_a, w_a, v_b, w_b))
         lam_t_new = self._project(y, r.mu * total)
@@ -252,24 +251,23 @@ class ManifoldRows:
         v_ns = ti.Vector.zero(float, num)
         steps = ti.Vector.zero(float, num)
         total = 0.0
-        for k in ti.static(range(num)):
-            if k < count:
-                _set_row(before_va, k, v_a)
-                _set_row(before_wa, k, w_a)
-                _set_row(before_vb, k, v_b)
-                _set_row(before_wb, k, w_b)
-                v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
-                raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
-                lam_k = self._normal_clamp(raw, r.mass_n[k])
-                d = lam_k - lam[k]
-                v_a = v_a + (d * r.im_a) * r.n
-                w_a = w_a + d * _row(r.ang_a, k)
-                v_b = v_b - (d * r.im_b) * r.n
-                w_b = w_b - d * _row(r.ang_b, k)
-                raws[k] = raw
-                v_ns[k] = v_n
-                steps[k] = d
-                total += lam_k
+        for k in range(count):
+            _set_row(before_va, k, v_a)
+            _set_row(before_wa, k, w_a)
+            _set_row(before_vb, k, v_b)
+            _set_row(before_wb, k, w_b)
+            v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
+            raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
+            lam_k = self._normal_clamp(raw, r.mass_n[k])
+            d = lam_k - lam[k]
+            v_a = v_a + (d * r.im_a) * r.n
+            w_a = w_a + d * _row(r.ang_a, k)
+            v_b = v_b - (d * r.im_b) * r.n
+            w_b = w_b - d * _row(r.ang_b, k)
+            raws[k] = raw
+            v_ns[k] = v_n
+            steps[k] = d
+            total += lam_k
         tv_a, tw_a, tv_b, tw_b = v_a, w_a, v_b, w_b  # before the tangent rows
         lam_t = law.vec2(lam[num], lam[num + 1])
         v_t = _tangent_velocity(r, v_a, w_a, v_b, w_b)
@@ -348,35 +346,34 @@ class ManifoldRows:
             g_wa = g_wa + g_vt * _row(r.rxt_a, j)
             g_wb = g_wb - g_vt * _row(r.rxt_b, j)
         # the normal rows, last first
-        for i in ti.static(range(num)):
-            k = ti.static(num - 1 - i)
-            if k < count:
-                d = steps[k]
-                g_d = (
-                    r.im_a * dot3(r.n, g_va)
-                    + dot3(_row(r.ang_a, k), g_wa)
-                    - r.im_b * dot3(r.n, g_vb)
-                    - dot3(_row(r.ang_b, k), g_wb)
-                )
-                acc.n += d * (r.im_a * g_va - r.im_b * g_vb)
-                _add_row(acc.ang_a, k, d * g_wa)
-                _add_row(acc.ang_b, k, -d * g_wb)
-                acc.im_a += d * dot3(r.n, g_va)
-                acc.im_b -= d * dot3(r.n, g_vb)
-                g_raw, g_mass = self._normal_clamp_adjoint(
-                    raws[k], r.mass_n[k], g_d + g_in[k] + g_total
-                )
-                g_in[k] = g_raw - g_d
-                acc.mass_n[k] += g_raw * (r.bias[k] - v_ns[k]) + g_mass
-                acc.bias[k] += g_raw * r.mass_n[k]
-                g_vn = -g_raw * r.mass_n[k]
-                g_va = g_va + g_vn * r.n
-                g_vb = g_vb - g_vn * r.n
-                g_wa = g_wa + g_vn * _row(r.rx_a, k)
-                g_wb = g_wb - g_vn * _row(r.rx_b, k)
-                acc.n += g_vn * (_row(before_va, k) - _row(before_vb, k))
-                _add_row(acc.rx_a, k, g_vn * _row(before_wa, k))
-                _add_row(acc.rx_b, k, -g_vn * _row(before_wb, k))
+        for back in range(count):
+            k = count - 1 - back
+            d = steps[k]
+            g_d = (
+                r.im_a * dot3(r.n, g_va)
+                + dot3(_row(r.ang_a, k), g_wa)
+                - r.im_b * dot3(r.n, g_vb)
+                - dot3(_row(r.ang_b, k), g_wb)
+            )
+            acc.n += d * (r.im_a * g_va - r.im_b * g_vb)
+            _add_row(acc.ang_a, k, d * g_wa)
+            _add_row(acc.ang_b, k, -d * g_wb)
+            acc.im_a += d * dot3(r.n, g_va)
+            acc.im_b -= d * dot3(r.n, g_vb)
+            g_raw, g_mass = self._normal_clamp_adjoint(
+                raws[k], r.mass_n[k], g_d + g_in[k] + g_total
+            )
+            g_in[k] = g_raw - g_d
+            acc.mass_n[k] += g_raw * (r.bias[k] - v_ns[k]) + g_mass
+            acc.bias[k] += g_raw * r.mass_n[k]
+            g_vn = -g_raw * r.mass_n[k]
+            g_va = g_va + g_vn * r.n
+            g_vb = g_vb - g_vn * r.n
+            g_wa = g_wa + g_vn * _row(r.rx_a, k)
+            g_wb = g_wb - g_vn * _row(r.rx_b, k)
+            acc.n += g_vn * (_row(before_va, k) - _row(before_vb, k))
+            _add_row(acc.rx_a, k, g_vn * _row(before_wa, k))
+            _add_row(acc.rx_b, k, -g_vn * _row(before_wb, k))
         return g_va, g_wa, g_vb, g_wb, g_in
 
     # ------------------------------------------------------------------ the laws
@@ -424,7 +421,7 @@ class ManifoldRows:
         """(adjoint of y, adjoint of limit) of `_project` for the output's g_out."""
         g_y = g_out
         g_limit = 0.0
-        squared = dot3_2(y, y)
+        squared = _dot2(y, y)
         norm = ti.sqrt(ti.max(squared, diff_topology.SAFE_NORM_SQ))
         g_norm = 0.0
         if ti.static(self.smoothing > 0.0):
@@ -434,7 +431,7 @@ class ManifoldRows:
             e = ti.exp(-ti.abs(ratio - 1.0) / tau)
             soft = ti.max(ratio, 1.0) + tau * ti.log(1.0 + e)
             g_y = g_out / soft
-            g_soft = -dot3_2(g_out, y) / (soft * soft)
+            g_soft = -_dot2(g_out, y) / (soft * soft)
             step = 1.0 if ratio > 1.0 else 0.0
             g_ratio = g_soft * (step - ti.math.sign(ratio - 1.0) * e / (1.0 + e))
             g_norm = g_ratio / clamped
@@ -443,7 +440,7 @@ class ManifoldRows:
         elif norm > limit:
             clamped = ti.max(norm, 1e-12)
             g_y = g_out * (limit / clamped)
-            g_scale = dot3_2(g_out, y)
+            g_scale = _dot2(g_out, y)
             g_limit = g_scale / clamped
             if norm > 1e-12:
                 g_norm = -g_scale * limit / (clamped * clamped)
@@ -453,7 +450,7 @@ class ManifoldRows:
 
 
 @ti.func
-def dot3_2(a, b):
+def _dot2(a, b):
     """a . b for 2-vectors."""
     return a[0] * b[0] + a[1] * b[1]
 

@@ -41,6 +41,7 @@ ARM_ENVS = 1 + 2 * DIRECTIONS  # the base point and both signs of each direction
 # chained through checkpoints; every arm rollout uses the same (envs, segment), one compilation
 ARM_SEGMENT = 16
 SMOOTHING = 0.05  # the contact laws' temperature of the smoothed arm push
+RANDOM_PUSHES = 1001  # random arm pushes whose gradients must be finite (77 batches of 13 envs)
 
 
 def _start(n: int, start: list[float]) -> torch.Tensor:
@@ -168,11 +169,11 @@ def flight(sim: SimConfig, hover_thrust: float, mode: str) -> dict:
     }
 
 
-def _push(vehicle, thrust, cube, command, mu, sim, assets, smoothing=0.0, mass=None):
+def _push(vehicle, thrust, cube, command, mu, sim, assets, smoothing=0.0, mass=None, on="raise"):
     """`rollout_push` of ARM_ENVS envs in segments of ARM_SEGMENT substeps."""
     return rollout_push(
         vehicle, thrust, cube, command, mu, object_mass=mass, sim=sim, assets=assets,
-        smoothing=smoothing, segment=ARM_SEGMENT,
+        smoothing=smoothing, segment=ARM_SEGMENT, on_unsupported=on,
     )  # fmt: skip
 
 
@@ -274,6 +275,48 @@ def arm_push(sim: SimConfig, assets, smoothing: float = 0.0) -> dict:
     }
 
 
+def random_arm_pushes(sim: SimConfig, assets, rollouts: int = RANDOM_PUSHES) -> dict:
+    """Gradients of random arm pushes from the checked push's start: per env a random velocity
+    command (x 0-0.6 m/s, y and z +- 0.2 m/s, yaw rate +- 1 rad/s) with per-substep jitter, a
+    friction in 0.05-0.8, a mass of 0.5-2x the assets', the cube's start moved by up to 5 mm and
+    given up to 0.2 m/s; the loss every final position. Counts the rollouts whose gradients are
+    all finite and those that left the supported contacts (reported, not raised)."""
+    params = world_params(assets, sim)
+    vehicle, thrust, cube = _arm_push_start(sim, assets, params)
+    generator = torch.Generator().manual_seed(3)
+    n, steps = ARM_ENVS, ARM_CHECKED
+
+    def uniform(*shape, lo=-1.0, hi=1.0):
+        return lo + (hi - lo) * torch.rand(*shape, generator=generator, dtype=torch.float64)
+
+    finite = unsupported = done = 0
+    while done < rollouts:
+        scale = torch.tensor([0.3, 0.2, 0.2, 1.0], dtype=torch.float64)
+        command = torch.tensor([0.3, 0.0, 0.0, 0.0], dtype=torch.float64) + scale * uniform(n, 4)
+        command = command + 0.05 * uniform(steps, n, 4)
+        mu = uniform(n, lo=0.05, hi=0.8)
+        mass = params.object_mass * uniform(n, lo=0.5, hi=2.0)
+        cube_state = cube.expand(n, 13).clone()
+        cube_state[:, :2] += 0.005 * uniform(n, 2)
+        cube_state[:, 7:9] += 0.2 * uniform(n, 2)
+        checked = (command, mu, mass, cube_state)
+        for x in checked:
+            x.requires_grad_(True)
+        traj = _push(
+            vehicle.expand(n, 13), thrust.expand(n, 4), cube_state, command, mu, sim, assets,
+            mass=mass, on="report",
+        )  # fmt: skip
+        (traj.object[-1, :, :3].sum() + traj.vehicle[-1, :, :3].sum()).backward()
+        ok = torch.ones(n, dtype=torch.bool)
+        for x in checked:
+            grad = x.grad if x.grad.dim() < 3 else x.grad.transpose(0, 1)
+            ok &= torch.isfinite(grad.reshape(n, -1)).all(1)
+        finite += int(ok.sum())
+        unsupported += int((traj.unsupported > 0).sum())
+        done += n
+    return {"rollouts": done, "finite": finite, "unsupported": unsupported}
+
+
 def main() -> None:
     """Both scenarios as one batch of envs (one compilation of the kernels)."""
     sim = SimConfig(precision="f64", cpu_threads=1, substep=SUBSTEP)
@@ -316,6 +359,7 @@ if __name__ == "__main__":
         assets = load_assets()
         out = {"arm_push": arm_push(arm_sim, assets)}
         out["arm_push_smoothed"] = arm_push(arm_sim, assets, smoothing=SMOOTHING)
+        out["random_arm_pushes"] = random_arm_pushes(arm_sim, assets)
         print(json.dumps(out))
     else:
         main()

@@ -186,6 +186,12 @@ def test_arm_push_gradients_against_finite_differences():
     smoothed = json.loads(run.stdout.strip().splitlines()[-1])["arm_push_smoothed"]
     assert smoothed["finite"] and smoothed["rel_err_fd"] < 1e-6
     assert smoothed["object_moved"] > 0.003
+    # random pushes (commands, friction, mass, the cube's start): every gradient finite; most
+    # stay in the supported contacts (1 of 1,001 left them, measured)
+    random = json.loads(run.stdout.strip().splitlines()[-1])["random_arm_pushes"]
+    assert random["rollouts"] >= 1000
+    assert random["finite"] == random["rollouts"]
+    assert random["unsupported"] < 0.1 * random["rollouts"]
     # float32: each of the 188 gradients of the base push (commands, friction, both bodies'
     # states, mass) within 5 % of float64's (max 0.96 % measured), none dropped to zero
     run32 = subprocess.run(

@@ -22,7 +22,7 @@ from aerialpush.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
 # substeps per checkpointed segment (1 s at the default 5 ms substep; for 256 envs its fields
-# and their adjoints take ~65 MB): the backward pass reruns every segment but the last
+# and their adjoints take ~130 MB): the backward pass reruns every segment but the last
 DEFAULT_SEGMENT = 200
 # on the CPU, up to this many envs run on one thread (kp.PushRollout's `serial`): the thread
 # pool's dispatch (~70 us per launch measured on 2 cores) costs more than their work
@@ -120,7 +120,7 @@ def rollout_push(
             are then those of a rollout that ignored it).
         smoothing: a temperature tau >= 0 on the contact laws (0, the default: the forward
             simulator's laws). Above 0 the normal impulse clamp becomes a softplus and the
-            Coulomb disc's projection a rounded one (`kernels.diff_push._manifold_sweep`): the
+            Coulomb disc's projection a rounded one (`kernels.diff_solver.ManifoldRows`): the
             trajectory then differs from the simulator's, and its derivative has no jumps at
             stick/slip and impulse onset.
 
