@@ -9,11 +9,11 @@ mass, through Taichi's reverse-mode kernels over time-indexed state (kernels/dif
 every substep's command (kernels/diff_vehicle.py). `rollout_push(vehicle_state, rotor_thrust,
 object_state, command, friction, object_mass, object_force, mode)` simulates both, the arm pushing
 the object on the table, and returns a `PushTrajectory` (vehicle [S + 1, N, 13], rotor thrusts
-[S + 1, N, 4], object [S + 1, N, 13]) differentiable in every input (kernels/diff_push.py).
-Gradients are checked against central differences in float64 (tests/diff_gradcheck.py); in
-float32 the forward pass agrees with the simulator (1e-5 m over 200 substeps), but through the
-arm contact Taichi 1.7.4's reverse mode gives some float32 adjoints as exactly zero (the object's
-angular velocity), so gradient-based work (`aerialpush identify`) runs in float64.
+[S + 1, N, 4], object [S + 1, N, 13]) differentiable in every input (kernels/diff_push.py; its
+contact solver's adjoint is written by hand, kernels/diff_solver.py, the rest is Taichi's reverse
+mode). Gradients are checked against central differences in float64 (tests/diff_gradcheck.py);
+in float32 the forward pass agrees with the simulator (1e-5 m over 200 substeps) and the push's
+gradients agree with float64's within 1 %. `aerialpush identify` runs in float64.
 
 What the gradient is where the dynamics is not smooth
 ----------------------------------------------------
@@ -37,11 +37,11 @@ smooth and the gradient is exact (it matches central finite differences; tests/t
 - The normal impulse clamp max(lambda, 0) and the torsion clamp give one-sided derivatives at
   equality, like the friction projection.
 
-Smoothing (off by default, not yet implemented): the place for it is the friction projection
-(`kernels/diff_topology.project_to_cone`) and the normal clamp in `CubeRollout._solve`, where a
-temperature would replace the hard projection by a soft one (e.g. lambda_t * limit /
-softmax_T(|lambda_t|, limit)) and max(., 0) by a softplus; at temperature 0 they are the forward
-laws, so the simulator's physics is unchanged unless smoothing is asked for.
+Smoothing (`rollout_push(smoothing=tau)`, off by default, so the simulator's physics is
+unchanged unless asked for): the normal clamp max(x, 0) becomes s softplus(x / s) with
+s = tau m_n g dt, and the friction disc's projection lambda_t / max(r, 1) (r = |lambda_t| /
+(mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1) (kernels/diff_solver.py); the twist clamp
+stays hard. `rollout_cube` has no smoothing.
 """
 
 from aerialpush.diff.cube import cube_rollout_kernels, rollout_cube
