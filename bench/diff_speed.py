@@ -1,11 +1,12 @@
 """Cost of the differentiable rollouts: forward, backward, and `Simulator.step` for comparison.
 
 1 s (200 substeps of 5 ms) of N envs, float32: `--rollout cube`, cubes sliding under an external
-push (`rollout_cube`), or `--rollout push`, the vehicle pushing the cube with its arm at 0.3 m/s
-from the identify push's start (`rollout_push`, checkpointed segments of `--segment` substeps,
-default the rollout's: its backward pass reruns every segment but the last, then Taichi's
-reverse-mode kernels). Warm (the first call compiles and is reported
-on its own). The field memory of the time-indexed state is reported (the process's peak RSS, too).
+push (`rollout_cube`, the push's kernels without the vehicle), or `--rollout push`, the vehicle
+pushing the cube with its arm at 0.3 m/s from the identify push's start (`rollout_push`,
+checkpointed segments of `--segment` substeps, default the rollout's: its backward pass reruns
+every segment but the last, then the reverse pass). Warm (the first call compiles and is
+reported on its own). The bytes of the time-indexed state and of every field of the kernels
+(adjoints included) are reported, and the process's peak RSS.
 Writes bench/results/diff_speed[_push].json.
 
     python bench/diff_speed.py [--rollout cube|push] [--envs 256] [--substeps 200] [--repeats 5]
@@ -59,10 +60,11 @@ def main() -> None:
     sim.set_object_force(torch.tensor([1.0, 0.0, 0.0]))
     sim.set_friction(0.3)
     steps = time_simulator(sim, s, args.repeats)
-    # pos, vel, omega (3), quat (4) per substep and env, and their adjoints; f32
+    # the push's packed state (the vehicle parked) per field substep and env, and its adjoints; f32
+    field_substeps = min(s, DEFAULT_SEGMENT) + 1
     write(
-        args, forward, backward, steps, 2 * (s + 1) * n * 13 * 4, "diff_speed.json",
-        all_fields=field_bytes(cube_rollout_kernels(n, s)),
+        args, forward, backward, steps, 2 * field_substeps * n * 30 * 4, "diff_speed.json",
+        all_fields=field_bytes(cube_rollout_kernels(n)),
     )  # fmt: skip
 
 

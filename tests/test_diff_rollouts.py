@@ -65,13 +65,19 @@ def test_leaving_the_supported_contact_is_an_error(forward_run):
         rollout_cube(start, force[None].expand(SUBSTEPS, 3, 3), MU)
 
 
-def test_a_later_rollout_of_the_same_shape_invalidates_the_earlier_graph(forward_run):
+def test_a_later_rollout_of_the_same_shape_leaves_the_earlier_graph_right(forward_run):
+    """The kernels' fields hold the last rollout's states; an earlier graph's backward pass
+    reruns its segment (a version count tells) and gets the gradients it would have got."""
     start, _ = forward_run
+    force = FORCE[None].expand(SUBSTEPS, 3, 3)
     mu = MU.clone().requires_grad_(True)
-    first = rollout_cube(start, FORCE[None].expand(SUBSTEPS, 3, 3), mu)
-    rollout_cube(start, FORCE[None].expand(SUBSTEPS, 3, 3), MU)
-    with pytest.raises(RuntimeError, match="overwrote"):
-        first[-1, :, 0].sum().backward()
+    rollout_cube(start, force, mu)[-1, :, 0].sum().backward()
+    alone = mu.grad.clone()
+    mu.grad = None
+    first = rollout_cube(start, force, mu)
+    rollout_cube(start, force * 0.5, MU + 0.1)
+    first[-1, :, 0].sum().backward()
+    assert torch.equal(mu.grad, alone)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 `rollout_cube(initial_state, object_force, friction, object_mass)` simulates the object alone on
 the table (no vehicle) and returns its [S + 1, N, 13] trajectory; `loss.backward()` gives the
 gradients with respect to the initial state, every substep's external force, the friction and the
-mass, through Taichi's reverse-mode kernels over time-indexed state (kernels/diff_cube.py).
+mass (the push's kernels below, without the vehicle).
 `rollout_vehicle(initial_state, rotor_thrust, command, mode)` simulates the vehicle in free flight
 (no contacts) and returns its states and rotor thrusts, differentiable in the initial state and
 every substep's command (kernels/diff_vehicle.py). `rollout_push(vehicle_state, rotor_thrust,
@@ -41,7 +41,7 @@ Smoothing (`rollout_push(smoothing=tau)`, off by default, so the simulator's phy
 unchanged unless asked for): the normal clamp max(x, 0) becomes s softplus(x / s) with
 s = tau m_n g dt, and the friction disc's projection lambda_t / max(r, 1) (r = |lambda_t| /
 (mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1) (kernels/diff_solver.py); the twist clamp
-stays hard. `rollout_cube` has no smoothing.
+stays hard. `rollout_cube` keeps the forward laws.
 """
 
 from aerialpush.diff.cube import cube_rollout_kernels, rollout_cube

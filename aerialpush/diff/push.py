@@ -163,6 +163,35 @@ def rollout_push(
         _check(name, x, shape)
     if bool((object_mass <= 0).any()) or bool((friction < 0).any()):
         raise ValueError("object_mass must be > 0 and friction >= 0")
+    states, counts = run_rollout(
+        kernels, vehicle_state, rotor_thrust, object_state, command, friction, object_mass,
+        object_force, MODES[mode], on_unsupported, dtype,
+    )  # fmt: skip
+    return PushTrajectory(
+        vehicle=states[..., kp.VEHICLE_STATE : kp.THRUST],
+        rotor_thrust=states[..., kp.THRUST : kp.OBJECT_STATE],
+        object=states[..., kp.OBJECT_STATE :],
+        unsupported=counts,
+    )
+
+
+def run_rollout(
+    kernels: kp.PushRollout,
+    vehicle_state: torch.Tensor,
+    rotor_thrust: torch.Tensor,
+    object_state: torch.Tensor,
+    command: torch.Tensor,
+    friction: torch.Tensor,
+    object_mass: torch.Tensor,
+    object_force: torch.Tensor,
+    mode: int,
+    on_unsupported: str,
+    dtype: torch.dtype,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The checkpointed rollout of checked inputs (shapes as `rollout_push`'s, `mode` a
+    kernels.constants MODE_*, `dtype` the kernels' precision): (packed states
+    [S + 1, N, kp.STATE_SIZE] connected to autograd, the per-env unsupported counts [N])."""
+    n = vehicle_state.shape[0]
     state = torch.cat(
         [
             _unit_quaternion(vehicle_state.to(dtype)),
@@ -180,10 +209,5 @@ def rollout_push(
         if on_unsupported == "raise":
             _raise_unsupported(unsupported)
 
-    states = SegmentedRollout.apply(state, inputs, params, kernels, MODES[mode], handle)
-    return PushTrajectory(
-        vehicle=states[..., kp.VEHICLE_STATE : kp.THRUST],
-        rotor_thrust=states[..., kp.THRUST : kp.OBJECT_STATE],
-        object=states[..., kp.OBJECT_STATE :],
-        unsupported=counts,
-    )
+    states = SegmentedRollout.apply(state, inputs, params, kernels, mode, handle)
+    return states, counts
