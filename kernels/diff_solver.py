@@ -31,16 +31,11 @@ impulse per point, the tangent impulse (2), the twist impulse (1).
 from . import contact_laws as law
 from . import diff_topology
 from .backend import params_arg, ti
+from .diff_topology import row
 from .geometry import dot3, mat2_vec, mat_vec, vec3
 from .params import SolverParams
 
 SMOOTHING_GRAVITY = 9.81  # m/s^2, the normal smoothing's impulse unit (with the row mass and dt)
-
-
-@ti.func
-def _row(m, k):
-    """Row k (static or dynamic) of a [*, 3] matrix as a vec3."""
-    return vec3(m[k, 0], m[k, 1], m[k, 2])
 
 
 @ti.func
@@ -148,12 +143,12 @@ class ManifoldRows:
             centre = vec3(0.0)
             for k in ti.static(range(num)):
                 if k < count:
-                    centre += _row(points, k)
+                    centre += row(points, k)
             centre /= count
             spread = 0.0
             for k in ti.static(range(num)):
                 if k < count:
-                    spread += diff_topology.safe_norm(_row(points, k) - centre)
+                    spread += diff_topology.safe_norm(row(points, k) - centre)
             t1, t2 = law.tangent_basis(n)
             rx1_a, ang1_a = law.angular_row(ii_a, centre - pos_a, t1)
             rx1_b, ang1_b = law.angular_row(ii_b, centre - pos_b, t1)
@@ -184,7 +179,7 @@ class ManifoldRows:
             _set_row(r.angt_b, 1, ang2_b)
             for k in ti.static(range(num)):
                 if k < count:
-                    p = _row(points, k)
+                    p = row(points, k)
                     rx_a, ang_a = law.angular_row(ii_a, p - pos_a, n)
                     rx_b, ang_b = law.angular_row(ii_b, p - pos_b, n)
                     _set_row(r.rx_a, k, rx_a)
@@ -203,14 +198,9 @@ class ManifoldRows:
         num = ti.static(self.points)
         total = 0.0
         for k in range(count):  # a dynamic loop: its body is built once, not once per point
-            v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
-            raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
-            lam_k = self._normal_clamp(raw, r.mass_n[k])
-            d = lam_k - lam[k]
-            v_a = v_a + (d * r.im_a) * r.n
-            w_a = w_a + d * _row(r.ang_a, k)
-            v_b = v_b - (d * r.im_b) * r.n
-            w_b = w_b - d * _row(r.ang_b, k)
+            v_a, w_a, v_b, w_b, lam_k, _raw, _v_n, _d = self._normal_row(
+                r, k, v_a, w_a, v_b, w_b, lam[k]
+            )
             lam[k] = lam_k
             total += lam_k
         lam_t = law.vec2(lam[num], lam[num + 1])
@@ -218,10 +208,10 @@ class ManifoldRows:
         lam_t_new = self._project(y, r.mu * total)
         d_t = lam_t_new - lam_t
         for j in ti.static(range(2)):
-            v_a = v_a + (d_t[j] * r.im_a) * _row(r.t, j)
-            w_a = w_a + d_t[j] * _row(r.angt_a, j)
-            v_b = v_b - (d_t[j] * r.im_b) * _row(r.t, j)
-            w_b = w_b - d_t[j] * _row(r.angt_b, j)
+            v_a = v_a + (d_t[j] * r.im_a) * row(r.t, j)
+            w_a = w_a + d_t[j] * row(r.angt_a, j)
+            v_b = v_b - (d_t[j] * r.im_b) * row(r.t, j)
+            w_b = w_b - d_t[j] * row(r.angt_b, j)
         spin = dot3(r.n, w_a) - dot3(r.n, w_b)
         limit = r.mu * total * r.twist_radius
         lam_twist = lam[num + 2]
@@ -256,14 +246,9 @@ class ManifoldRows:
             _set_row(before_wa, k, w_a)
             _set_row(before_vb, k, v_b)
             _set_row(before_wb, k, w_b)
-            v_n = dot3(r.n, v_a - v_b) + dot3(_row(r.rx_a, k), w_a) - dot3(_row(r.rx_b, k), w_b)
-            raw = lam[k] + r.mass_n[k] * (r.bias[k] - v_n)
-            lam_k = self._normal_clamp(raw, r.mass_n[k])
-            d = lam_k - lam[k]
-            v_a = v_a + (d * r.im_a) * r.n
-            w_a = w_a + d * _row(r.ang_a, k)
-            v_b = v_b - (d * r.im_b) * r.n
-            w_b = w_b - d * _row(r.ang_b, k)
+            v_a, w_a, v_b, w_b, lam_k, raw, v_n, d = self._normal_row(
+                r, k, v_a, w_a, v_b, w_b, lam[k]
+            )
             raws[k] = raw
             v_ns[k] = v_n
             steps[k] = d
@@ -275,8 +260,8 @@ class ManifoldRows:
         limit_t = r.mu * total
         d_t = self._project(y, limit_t) - lam_t
         for j in ti.static(range(2)):
-            w_a = w_a + d_t[j] * _row(r.angt_a, j)
-            w_b = w_b - d_t[j] * _row(r.angt_b, j)
+            w_a = w_a + d_t[j] * row(r.angt_a, j)
+            w_b = w_b - d_t[j] * row(r.angt_b, j)
         spin = dot3(r.n, w_a) - dot3(r.n, w_b)
         limit = r.mu * total * r.twist_radius
         arg = lam[num + 2] - r.mass_twist * spin
@@ -311,12 +296,12 @@ class ManifoldRows:
         g_dt = law.vec2(0.0, 0.0)
         moved = vec3(0.0)  # sum_j d_t[j] t_j
         for j in ti.static(range(2)):
-            t_j = _row(r.t, j)
+            t_j = row(r.t, j)
             g_dt[j] = (
                 r.im_a * dot3(t_j, g_va)
-                + dot3(_row(r.angt_a, j), g_wa)
+                + dot3(row(r.angt_a, j), g_wa)
                 - r.im_b * dot3(t_j, g_vb)
-                - dot3(_row(r.angt_b, j), g_wb)
+                - dot3(row(r.angt_b, j), g_wb)
             )
             _add_row(acc.t, j, d_t[j] * (r.im_a * g_va - r.im_b * g_vb))
             _add_row(acc.angt_a, j, d_t[j] * g_wa)
@@ -337,23 +322,23 @@ class ManifoldRows:
                 acc.mass_t[a, b] -= g_y[a] * v_t[b]
         for j in ti.static(range(2)):
             g_vt = -(r.mass_t[0, j] * g_y[0] + r.mass_t[1, j] * g_y[1])
-            t_j = _row(r.t, j)
+            t_j = row(r.t, j)
             _add_row(acc.t, j, g_vt * (tv_a - tv_b))
             _add_row(acc.rxt_a, j, g_vt * tw_a)
             _add_row(acc.rxt_b, j, -g_vt * tw_b)
             g_va = g_va + g_vt * t_j
             g_vb = g_vb - g_vt * t_j
-            g_wa = g_wa + g_vt * _row(r.rxt_a, j)
-            g_wb = g_wb - g_vt * _row(r.rxt_b, j)
+            g_wa = g_wa + g_vt * row(r.rxt_a, j)
+            g_wb = g_wb - g_vt * row(r.rxt_b, j)
         # the normal rows, last first
         for back in range(count):
             k = count - 1 - back
             d = steps[k]
             g_d = (
                 r.im_a * dot3(r.n, g_va)
-                + dot3(_row(r.ang_a, k), g_wa)
+                + dot3(row(r.ang_a, k), g_wa)
                 - r.im_b * dot3(r.n, g_vb)
-                - dot3(_row(r.ang_b, k), g_wb)
+                - dot3(row(r.ang_b, k), g_wb)
             )
             acc.n += d * (r.im_a * g_va - r.im_b * g_vb)
             _add_row(acc.ang_a, k, d * g_wa)
@@ -369,14 +354,29 @@ class ManifoldRows:
             g_vn = -g_raw * r.mass_n[k]
             g_va = g_va + g_vn * r.n
             g_vb = g_vb - g_vn * r.n
-            g_wa = g_wa + g_vn * _row(r.rx_a, k)
-            g_wb = g_wb - g_vn * _row(r.rx_b, k)
-            acc.n += g_vn * (_row(before_va, k) - _row(before_vb, k))
-            _add_row(acc.rx_a, k, g_vn * _row(before_wa, k))
-            _add_row(acc.rx_b, k, -g_vn * _row(before_wb, k))
+            g_wa = g_wa + g_vn * row(r.rx_a, k)
+            g_wb = g_wb - g_vn * row(r.rx_b, k)
+            acc.n += g_vn * (row(before_va, k) - row(before_vb, k))
+            _add_row(acc.rx_a, k, g_vn * row(before_wa, k))
+            _add_row(acc.rx_b, k, -g_vn * row(before_wb, k))
         return g_va, g_wa, g_vb, g_wb, g_in
 
     # ------------------------------------------------------------------ the laws
+    @ti.func
+    def _normal_row(self, r: ti.template(), k, v_a, w_a, v_b, w_b, lam_k):
+        """Normal row k of a sweep from the velocities and its accumulated impulse lam_k before
+        it: (v_a, w_a, v_b, w_b, the new impulse, the unclamped impulse, the relative normal
+        velocity, the impulse step)."""
+        v_n = dot3(r.n, v_a - v_b) + dot3(row(r.rx_a, k), w_a) - dot3(row(r.rx_b, k), w_b)
+        raw = lam_k + r.mass_n[k] * (r.bias[k] - v_n)
+        new = self._normal_clamp(raw, r.mass_n[k])
+        d = new - lam_k
+        v_a = v_a + (d * r.im_a) * r.n
+        w_a = w_a + d * row(r.ang_a, k)
+        v_b = v_b - (d * r.im_b) * r.n
+        w_b = w_b - d * row(r.ang_b, k)
+        return v_a, w_a, v_b, w_b, new, raw, v_n, d
+
     @ti.func
     def _normal_clamp(self, raw, mass_n):
         """max(raw, 0), or s softplus(raw / s) with smoothing (s = tau m_n g dt)."""
@@ -460,8 +460,8 @@ def _tangent_velocity(r: ti.template(), v_a, w_a, v_b, w_b):
     """The relative velocity along the rows' two tangents (m/s)."""
     rel = v_a - v_b
     return law.vec2(
-        dot3(_row(r.t, 0), rel) + dot3(_row(r.rxt_a, 0), w_a) - dot3(_row(r.rxt_b, 0), w_b),
-        dot3(_row(r.t, 1), rel) + dot3(_row(r.rxt_a, 1), w_a) - dot3(_row(r.rxt_b, 1), w_b),
+        dot3(row(r.t, 0), rel) + dot3(row(r.rxt_a, 0), w_a) - dot3(row(r.rxt_b, 0), w_b),
+        dot3(row(r.t, 1), rel) + dot3(row(r.rxt_a, 1), w_a) - dot3(row(r.rxt_b, 1), w_b),
     )
 
 

@@ -65,8 +65,8 @@ def face_point(kind, pos: vec3, rot, anchor: vec3, face_local: vec3, top):
 
 
 @ti.func
-def row(m, k: ti.template()):
-    """Row k of a [4, 3] point matrix as a vec3."""
+def row(m, k):
+    """Row k (static or dynamic) of a [*, 3] matrix as a vec3."""
     return vec3(m[k, 0], m[k, 1], m[k, 2])
 
 

@@ -80,16 +80,21 @@ def test_a_later_rollout_of_the_same_shape_leaves_the_earlier_graph_right(forwar
     assert torch.equal(mu.grad, alone)
 
 
-@pytest.fixture(scope="module")
-def gradcheck() -> dict:
+def run_gradcheck(*flags: str, timeout: int) -> dict:
+    """The JSON line that tests/diff_gradcheck.py prints (its own process: float64 or 32)."""
     run = subprocess.run(
-        [sys.executable, str(HERE / "diff_gradcheck.py")],
+        [sys.executable, str(HERE / "diff_gradcheck.py"), *flags],
         check=True,
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=timeout,
     )
     return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def gradcheck() -> dict:
+    return run_gradcheck(timeout=600)
 
 
 def test_stopping_distance_gradient_against_finite_differences_and_closed_form(gradcheck):
@@ -172,14 +177,8 @@ def test_arm_push_gradients_against_finite_differences():
     (16, 16, 8 substeps), and the same gradients in float32 against float64. Slow: the kernels
     of the vehicle, the arm contact and the object, plain and smoothed in float64 and plain in
     float32, compile in about 160 s (30 s with a warm kernel cache)."""
-    run = subprocess.run(
-        [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push"],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=3000,
-    )
-    push = json.loads(run.stdout.strip().splitlines()[-1])["arm_push"]
+    out = run_gradcheck("--arm-push", timeout=3000)
+    push = out["arm_push"]
     assert (
         push["object_moved"] > 0.003
     )  # m over the checked 0.2 s (6 mm measured): pushed throughout
@@ -189,27 +188,19 @@ def test_arm_push_gradients_against_finite_differences():
     assert push["grad_mass"] < 0  # a heavier object, a shorter push
     # the last segment rerun (another rollout ran in between) gives the same gradients
     assert push["rerun_rel_diff"] < 1e-9
-    smoothed = json.loads(run.stdout.strip().splitlines()[-1])["arm_push_smoothed"]
+    smoothed = out["arm_push_smoothed"]
     assert smoothed["finite"] and smoothed["rel_err_fd"] < 1e-6
     assert smoothed["object_moved"] > 0.003
     # random pushes (commands, friction, mass, the cube's start): every gradient finite; most
     # stay in the supported contacts (1 of 1,001 left them, measured)
-    random = json.loads(run.stdout.strip().splitlines()[-1])["random_arm_pushes"]
+    random = out["random_arm_pushes"]
     assert random["rollouts"] >= 1000
     assert random["finite"] == random["rollouts"]
     assert random["unsupported"] < 0.1 * random["rollouts"]
     # float32: each of the 188 gradients of the base push (commands, friction, both bodies'
     # states, mass) within 5 % of float64's (max 0.96 % measured), none dropped to zero
-    run32 = subprocess.run(
-        [sys.executable, str(HERE / "diff_gradcheck.py"), "--arm-push-f32"],
-        check=True,
-        capture_output=True,
-        text=True,
-        timeout=3000,
-    )
-    single = torch.tensor(
-        json.loads(run32.stdout.strip().splitlines()[-1])["arm_push"]["base_gradient"]
-    )
+    single32 = run_gradcheck("--arm-push-f32", timeout=3000)["arm_push"]["base_gradient"]
+    single = torch.tensor(single32)
     double = torch.tensor(push["base_gradient"])
     assert single.shape == double.shape == (188,)
     assert ((single - double).abs() <= 0.05 * double.abs()).all()
