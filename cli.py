@@ -40,7 +40,7 @@ def _root() -> None:
 
 def _policy_source(policy: str | None, checkpoint: Path | None, seed: int, sample: bool = False):
     """A built-in policy or a checkpoint (not both); ValueError naming a bad one."""
-    from aerialpush.policies import policy_source
+    from aerialpush.evaluation.policies import policy_source
 
     if policy is not None and checkpoint is not None:
         raise ValueError("give either --policy or --checkpoint, not both")
@@ -82,11 +82,11 @@ def train(
     With --seeds, one run per seed in <logdir>/seed<k> (in turn here, or as Ray tasks with --ray)."""
     import dataclasses
 
-    from aerialpush.checkpoint import LATEST, CheckpointError
     from aerialpush.config_io import apply_overrides
-    from aerialpush.train import load_run_config
-    from aerialpush.train import train as run_training
-    from aerialpush.train_config import preset as preset_config
+    from aerialpush.runs.checkpoint import LATEST, CheckpointError
+    from aerialpush.runs.train_config import preset as preset_config
+    from aerialpush.training.train import load_run_config
+    from aerialpush.training.train import train as run_training
 
     def make_config(resume_dir: Path | None, run_seed: int | None):
         if resume_dir is not None:
@@ -128,7 +128,7 @@ def train(
         if logdir.exists() and not logdir.is_dir():
             raise ValueError(f"--logdir {logdir} exists and is not a directory")
         if seeds is not None or ray is not None:
-            from aerialpush.seed_runs import parse_seeds, plan_seed_runs
+            from aerialpush.training.seed_runs import parse_seeds, plan_seed_runs
 
             if seeds is None:
                 raise ValueError("--ray trains one run per seed: give --seeds (e.g. --seeds 0,1)")
@@ -136,7 +136,7 @@ def train(
                 raise ValueError("give either --seed or --seeds, not both")
             runs = plan_seed_runs(parse_seeds(seeds), logdir, resume, make_config)
             if ray is not None:
-                from aerialpush.ray_cluster import check_address, require_ray
+                from aerialpush.cluster.connection import check_address, require_ray
 
                 require_ray()
                 check_address(ray)
@@ -151,9 +151,9 @@ def train(
     except (ValueError, CheckpointError) as e:
         _fail(str(e))
     if seeds is not None:
-        from aerialpush.ray_cluster import RayUnavailable, connected
-        from aerialpush.ray_train import train_on_ray
-        from aerialpush.seed_runs import train_in_turn
+        from aerialpush.cluster.connection import RayUnavailable, connected
+        from aerialpush.cluster.train import train_on_ray
+        from aerialpush.training.seed_runs import train_in_turn
 
         try:
             if ray is None:
@@ -216,8 +216,13 @@ def eval_command(
     from rich.table import Table
 
     from aerialpush.atomic_io import check_writable
-    from aerialpush.evaluate import EvalConfig, evaluate, parse_frictions, results_table_rows
-    from aerialpush.snapshot_selection import resolve_checkpoint
+    from aerialpush.evaluation.evaluate import (
+        EvalConfig,
+        evaluate,
+        parse_frictions,
+        results_table_rows,
+    )
+    from aerialpush.evaluation.first_goal import resolve_checkpoint
 
     try:
         if checkpoint is not None:
@@ -277,15 +282,15 @@ def sweep(
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
     import dataclasses
 
-    from aerialpush.evaluate import EvalConfig, evaluate
-    from aerialpush.policies import policy_source
-    from aerialpush.snapshot_selection import resolve_checkpoint
-    from aerialpush.sweep import parse_friction_spec, write_sweep
+    from aerialpush.evaluation.evaluate import EvalConfig, evaluate
+    from aerialpush.evaluation.first_goal import resolve_checkpoint
+    from aerialpush.evaluation.policies import policy_source
+    from aerialpush.evaluation.sweep import parse_friction_spec, write_sweep
 
     try:
         chosen = [resolve_checkpoint(path, select, typer.echo) for path in checkpoint or []]
         if ray is not None:
-            from aerialpush.ray_cluster import check_address, require_ray
+            from aerialpush.cluster.connection import check_address, require_ray
 
             require_ray()
             check_address(ray)
@@ -311,14 +316,14 @@ def sweep(
         if not out.parent.is_dir():
             raise ValueError(f"directory {out.parent} does not exist")
         if ray is not None:
-            from aerialpush.ray_sweep import env_chunks
+            from aerialpush.cluster.sweep import env_chunks
 
             env_chunks(envs, chunk_envs)  # validates
     except ValueError as e:
         _fail(str(e))
     if ray is not None:
-        from aerialpush.ray_cluster import RayUnavailable, connected
-        from aerialpush.ray_sweep import sweep_on_ray
+        from aerialpush.cluster.connection import RayUnavailable, connected
+        from aerialpush.cluster.sweep import sweep_on_ray
 
         policies = [(str(p), p) for p in chosen] + [(name, None) for name in names]
         try:
@@ -380,7 +385,7 @@ def render(
         check_writable(out)
     except ValueError as e:
         _fail(str(e))
-    from aerialpush.video import ViewConfig, render_episode
+    from aerialpush.evaluation.video import ViewConfig, render_episode
 
     try:
         view = ViewConfig(width=width, height=height, camera=camera)
@@ -409,7 +414,7 @@ def curves(
 ) -> None:
     """Learning curves of training runs: return and goals per episode vs env steps and hours."""
     from aerialpush.atomic_io import check_writable
-    from aerialpush.learning_curve import plot_runs
+    from aerialpush.evaluation.learning_curve import plot_runs
 
     try:
         for d in logdir:
@@ -432,7 +437,7 @@ def figure(
     """The paper's figure (goals per episode vs friction, mean +- 1 std, one panel per task) from
     saved evaluations and sweeps, one series per evaluated policy."""
     from aerialpush.atomic_io import check_writable
-    from aerialpush.sweep import result_cells, write_figure
+    from aerialpush.evaluation.sweep import result_cells, write_figure
 
     cells, lengths = [], set()
     try:

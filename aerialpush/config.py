@@ -93,8 +93,8 @@ class EnvConfig:
     # A training-env option (evaluation builds its envs with the fixed start).
     start_bearing_spread: float = 0.0
     # where the per-step task logic (reward, goals, terminations, observation) runs: "kernel"
-    # (one Taichi launch each, aerialpush/task_kernels.py) or "torch" (aerialpush/task.py, the
-    # reference); the two agree to float rounding (tests/test_task_kernels.py)
+    # (one Taichi launch each, aerialpush/task/logic.py) or "torch" (aerialpush/task/push.py, the
+    # reference); the two agree to float rounding (tests/task/test_logic.py)
     task_logic: str = "kernel"
     reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)

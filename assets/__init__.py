@@ -1,1 +1,1 @@
-"""Scene, vehicle and camera parameters (SI units), read at start-up by `aerialpush.assets_io`."""
+"""Scene, vehicle and camera parameters (SI units), read at start-up by `aerialpush.sim.assets`."""

@@ -28,9 +28,9 @@ from pathlib import Path
 
 import torch
 
-from aerialpush.assets_io import load_assets
 from aerialpush.identify.fit import BATCH, IdentifyConfig, PushModel, identify, simulate_observation
 from aerialpush.identify.observation import load_observation, save_observation
+from aerialpush.sim.assets import load_assets
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GRID_SPACING = 0.02

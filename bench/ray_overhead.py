@@ -34,9 +34,9 @@ def _noop():
 
 def _env_build(envs: int) -> float:
     """Inside a task: seconds to build an evaluation env of `envs` envs (and its first reset)."""
+    from aerialpush.cluster.connection import limit_threads
     from aerialpush.config import SimConfig
-    from aerialpush.evaluate import EvalConfig, _eval_env
-    from aerialpush.ray_cluster import limit_threads
+    from aerialpush.evaluation.evaluate import EvalConfig, _eval_env
 
     limit_threads(1)
     start = time.perf_counter()
@@ -51,9 +51,9 @@ def _env_build(envs: int) -> float:
 def measure(args) -> dict:
     import ray
 
-    from aerialpush.evaluate import EvalConfig, evaluate
-    from aerialpush.policies import policy_source
-    from aerialpush.ray_sweep import sweep_on_ray
+    from aerialpush.cluster.sweep import sweep_on_ray
+    from aerialpush.evaluation.evaluate import EvalConfig, evaluate
+    from aerialpush.evaluation.policies import policy_source
 
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     out: dict = {}

@@ -15,8 +15,8 @@ from pathlib import Path
 import torch
 
 import aerialpush as ap
-from aerialpush.policies import ScriptedPolicy
-from aerialpush.rollout import rollout
+from aerialpush.evaluation.policies import ScriptedPolicy
+from aerialpush.evaluation.rollout import rollout
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

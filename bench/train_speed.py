@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from aerialpush.train_config import model_size_block
+from aerialpush.runs.train_config import model_size_block
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -85,8 +85,8 @@ def measure(case: str, updates: int, device: str) -> dict:
     import torch
 
     from aerialpush.config_io import apply_overrides
-    from aerialpush.train_config import preset
-    from aerialpush.training_run import build_run
+    from aerialpush.runs.train_config import preset
+    from aerialpush.training.build import build_run
 
     preset_name, overrides = CASES[case]
     config = apply_overrides(preset(preset_name).replace(device=device), overrides)

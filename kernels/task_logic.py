@@ -1,6 +1,6 @@
 """The push task's per-step logic in two kernels over the exported state (docs/spec.md sections 5-7):
 reward terms, goal completion and the termination tests (`rewards_and_endings`), and the
-observation vector (`observation`). The torch functions of aerialpush/task.py are the reference;
+observation vector (`observation`). The torch functions of aerialpush/task/push.py are the reference;
 these compute the same quantities in one launch each, one thread per env.
 
 Inputs and outputs are ndarrays (torch tensors passed without copies): `state` [N, 2, 13] (vehicle,
@@ -18,9 +18,9 @@ from .constants import (
 )
 from .geometry import quat_to_mat, vec3
 
-NUM_TERMS = 4  # approach_xy, approach_z, progress, completion (aerialpush.task.REWARD_TERMS)
+NUM_TERMS = 4  # approach_xy, approach_z, progress, completion (aerialpush.task.push.REWARD_TERMS)
 STATE_DIM = 16
-# aerialpush.task.END_CAUSES, by index
+# aerialpush.task.push.END_CAUSES, by index
 CAUSE_NON_FINITE, CAUSE_TOO_FAR, CAUSE_OFF_TABLE = 1, 2, 3
 CAUSE_TABLE, CAUSE_ROOM, CAUSE_TIME_LIMIT = 4, 5, 6
 # columns of the counters ndarray

@@ -49,7 +49,8 @@ def ray_local(_ray_shutdown_at_exit):
     tests. A test that connects to another cluster shuts it down first (`ray.shutdown()`); the
     next test that asks for it starts a new one."""
     import ray
-    from ray_support import init_local_ray
+
+    from tests.cluster.ray_support import init_local_ray
 
     if not ray.is_initialized():
         init_local_ray(num_cpus=2)

@@ -62,7 +62,7 @@ def env_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
     four frictions: the cube is pushed, so friction matters), the rewards along the way, and
     depth images from the vehicle camera and from a posed camera."""
     import aerialpush as ap
-    from aerialpush.policies import ScriptedPolicy
+    from aerialpush.evaluation.policies import ScriptedPolicy
 
     out: dict[str, torch.Tensor] = {}
     for task in ("alternating", "random"):
@@ -104,8 +104,8 @@ def train_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
     import dataclasses
 
     from aerialpush.config import SimConfig
-    from aerialpush.train_config import preset
-    from aerialpush.training_run import build_run
+    from aerialpush.runs.train_config import preset
+    from aerialpush.training.build import build_run
 
     config = preset("debug")
     sim = SimConfig(cpu_threads=1, arch=arch)

@@ -10,9 +10,8 @@ from pathlib import Path
 import torch
 
 HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 
-from golden import EARLY_KEYS, GOLDEN_DIR, golden_path, machine_signature  # noqa: E402
+from tests.golden import EARLY_KEYS, GOLDEN_DIR, golden_path, machine_signature  # noqa: E402
 
 
 def _compute(tmp_path) -> dict[str, torch.Tensor]:

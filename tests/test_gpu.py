@@ -19,9 +19,8 @@ import pytest
 import torch
 
 HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
 
-from golden import EARLY_KEYS, GOLDEN_DIR  # noqa: E402
+from tests.golden import EARLY_KEYS, GOLDEN_DIR  # noqa: E402
 
 pytestmark = [
     pytest.mark.gpu,

@@ -1,11 +1,15 @@
-"""The layering, checked over the source of every module (its `ast`, nothing is imported):
+"""The layering, checked over the source of every module (its `ast`, nothing is imported).
 
-    kernels  <-  simulator layer  <-  task / env  <-  training / evaluation  <-  cli
+The package's folders are its layers; each folder may import the folders named for it in
+`MAY_IMPORT` (and itself), nothing above:
 
-A module may import its own layer and the layers below it; the agent (and any other learner
-beside it) imports only itself and torch; only the simulator layer imports the kernels; the
-kernels import neither torch nor the package; nothing imports another module's `_private` names.
-Modules that do not exist yet have their layer named here, so new work lands in the right place.
+    kernels  <-  ground  <-  sim  <-  diff, task  <-  identify, runs  <-  evaluation
+             <-  training  <-  cluster  <-  cli
+
+The ground floor is the package's own top-level modules (configs, their I/O, argument checks,
+atomic files, random streams); the learners (agent, ppo) import only themselves and torch;
+the kernels import neither torch nor the package; nothing imports another module's `_private`
+names. The package's `__init__` re-exports the public API and may import any folder.
 """
 
 import ast
@@ -15,66 +19,24 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# layer rank of each module of the package (by dotted name below `aerialpush`)
-LAYERS = {
-    "kernels": 0,
-    "base": 1,  # configs and small helpers every layer may use
-    "simulator": 2,  # the only layer that imports the kernels (differentiable rollouts belong here)
-    "task": 3,  # task, env, privileged baselines
-    "run": 4,  # training, evaluation, rendering, sweeps (cluster execution belongs here)
-    "cli": 5,
+GROUND = "ground"  # the package's top-level modules
+LEARNERS = ("agent", "ppo")
+# folder -> the folders its modules may import, besides itself
+MAY_IMPORT = {
+    "kernels": set(),
+    GROUND: set(),
+    "agent": set(),
+    "ppo": set(),
+    "sim": {GROUND, "kernels"},
+    "diff": {GROUND, "kernels", "sim"},
+    "task": {GROUND, "kernels", "sim"},  # the task's own kernels (kernels/task_logic.py)
+    "identify": {GROUND, "sim", "diff"},
+    "runs": {GROUND, "agent", "ppo"},
+    "evaluation": {GROUND, "sim", "task", "runs", "agent", "ppo"},
+    "training": {GROUND, "sim", "task", "runs", "agent", "ppo", "evaluation"},
+    "cluster": {GROUND, "sim", "task", "runs", "agent", "ppo", "evaluation", "training"},
 }
-MODULE_LAYER = {
-    "aerialpush": "run",  # the package's __init__ re-exports the public API
-    "aerialpush.config": "base",
-    "aerialpush.config_io": "base",
-    "aerialpush.arguments": "base",
-    "aerialpush.atomic_io": "base",
-    "aerialpush.random_streams": "base",
-    "aerialpush.runtime": "simulator",
-    "aerialpush.assets_io": "simulator",
-    "aerialpush.body_views": "simulator",
-    "aerialpush.simulator": "simulator",
-    "aerialpush.task_kernels": "simulator",  # launches the task kernels for the env
-    "aerialpush.diff": "simulator",
-    "aerialpush.diff.cube": "simulator",
-    "aerialpush.diff.vehicle": "simulator",
-    "aerialpush.diff.push": "simulator",
-    "aerialpush.diff.segments": "simulator",
-    "aerialpush.diff.field_version": "simulator",
-    "aerialpush.task": "task",
-    "aerialpush.env": "task",
-    "aerialpush.gym_vector": "task",
-    "aerialpush.scripted": "task",
-    "aerialpush.policies": "run",
-    "aerialpush.rollout": "run",
-    "aerialpush.evaluate": "run",
-    "aerialpush.snapshot_selection": "run",
-    "aerialpush.sweep": "run",
-    "aerialpush.video": "run",
-    "aerialpush.trainer": "run",
-    "aerialpush.ppo_trainer": "run",
-    "aerialpush.training_run": "run",
-    "aerialpush.schedule": "run",
-    "aerialpush.train": "run",
-    "aerialpush.train_config": "run",
-    "aerialpush.checkpoint": "run",
-    "aerialpush.ray_cluster": "run",
-    "aerialpush.ray_sweep": "run",
-    "aerialpush.ray_train": "run",
-    "aerialpush.seed_runs": "run",
-    "aerialpush.run_log": "run",
-    "aerialpush.learning_curve": "run",
-    "aerialpush.identify": "run",  # friction identification: an application of aerialpush.diff
-    "aerialpush.identify.fit": "run",
-    "aerialpush.identify.observation": "run",
-    "aerialpush.identify.plot": "run",
-    "aerialpush.identify.profile": "run",
-    "aerialpush.cluster": "run",
-    "aerialpush.cli": "cli",
-}
-# packages of learners: self-contained, they see observation/action specs and tensors only
-LEARNERS = ("aerialpush.agent", "aerialpush.ppo")
+TOP = ("aerialpush", "aerialpush.cli")  # the package's __init__ and the command line: anything
 KERNELS = "aerialpush.kernels"
 
 
@@ -119,32 +81,39 @@ def _imports(name: str, path: Path) -> list[tuple[str, list[str], int]]:
     return out
 
 
-def _layer(module: str) -> str | None:
-    """The layer of a module of the package; None for a learner (any layer above base may use one)."""
+def _folder(module: str) -> str:
+    """The layer of a module of the package: its folder below `aerialpush` (or `kernels`), or
+    the ground floor for a top-level module."""
     if _is_within(module, KERNELS):
         return "kernels"
-    if any(_is_within(module, learner) for learner in LEARNERS):
-        return None
-    while module:
-        if module in MODULE_LAYER:
-            return MODULE_LAYER[module]
-        module = module.rpartition(".")[0]
-    return None
+    parts = module.split(".")
+    if len(parts) >= 3 or (len(parts) == 2 and parts[1] in MAY_IMPORT):
+        return parts[1]
+    return GROUND
 
 
 def _is_within(module: str, package: str) -> bool:
     return module == package or module.startswith(package + ".")
 
 
-def test_every_module_has_a_layer():
-    unplaced = [
-        name
-        for name in MODULES
-        if not _is_within(name, KERNELS)
-        and not any(_is_within(name, learner) for learner in LEARNERS)
-        and name not in MODULE_LAYER
+def test_every_folder_has_a_rule():
+    folders = {_folder(name) for name in MODULES if name not in TOP}
+    assert folders <= set(MAY_IMPORT), f"give these folders a rule: {folders - set(MAY_IMPORT)}"
+    assert set(MAY_IMPORT) <= folders, (
+        f"rules for folders that do not exist: {set(MAY_IMPORT) - folders}"
+    )
+
+
+def test_the_ground_floor_is_small():
+    """New modules go into a folder: the top level holds what every layer shares."""
+    ground = sorted(n for n in MODULES if n not in TOP and _folder(n) == GROUND)
+    assert ground == [
+        "aerialpush.arguments",
+        "aerialpush.atomic_io",
+        "aerialpush.config",
+        "aerialpush.config_io",
+        "aerialpush.random_streams",
     ]
-    assert not unplaced, f"give these modules a layer in MODULE_LAYER: {unplaced}"
 
 
 @pytest.mark.parametrize("name", sorted(MODULES))
@@ -154,25 +123,26 @@ def test_imports_follow_the_layers(name):
     for module, names, line in _imports(name, path):
         where = f"{path.relative_to(ROOT)}:{line} imports {module}"
         internal = _is_within(module, "aerialpush")
-        if _is_within(name, KERNELS):
-            if module.split(".")[0] == "torch" or (internal and not _is_within(module, KERNELS)):
-                problems.append(f"{where}: kernels use Taichi only")
-            continue
-        learner = next((p for p in LEARNERS if _is_within(name, p)), None)
-        if learner is not None:
-            if internal and not _is_within(module, learner):
-                problems.append(f"{where}: a learner sees specs and tensors only")
-            continue
+        if _folder(name) == "kernels" and module.split(".")[0] == "torch":
+            problems.append(f"{where}: kernels use Taichi only")
         if not internal:
             continue
-        if _is_within(module, KERNELS) and MODULE_LAYER[name] != "simulator":
-            problems.append(f"{where}: only the simulator layer imports the kernels")
-        target = _layer(module)
-        if target is not None and LAYERS[target] > LAYERS[MODULE_LAYER[name]]:
-            problems.append(f"{where}: layer {MODULE_LAYER[name]} may not import layer {target}")
         private = [n for n in names if n.startswith("_") and not n.startswith("__")]
         if private and module != name:
             problems.append(f"{where}: private names {private}")
+        if name in TOP:
+            continue
+        if module == "aerialpush":
+            problems.append(f"{where}: import a name from the module that defines it")
+            continue
+        mine, theirs = _folder(name), _folder(module)
+        if theirs != mine and theirs not in MAY_IMPORT[mine]:
+            why = {
+                "kernels": "kernels use Taichi only",
+                "agent": "a learner sees specs and tensors only",
+                "ppo": "a learner sees specs and tensors only",
+            }.get(mine, f"{mine} may import {sorted(MAY_IMPORT[mine]) or 'nothing else'}")
+            problems.append(f"{where}: {why}")
     assert not problems, "\n".join(problems)
 
 

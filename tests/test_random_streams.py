@@ -3,10 +3,10 @@ the same episodes in one batch of every friction as in chunks of one friction's 
 
 import torch
 
-from aerialpush.evaluate import EvalConfig, _eval_env
-from aerialpush.policies import builtin_policy
+from aerialpush.evaluation.evaluate import EvalConfig, _eval_env
+from aerialpush.evaluation.policies import builtin_policy
+from aerialpush.evaluation.rollout import rollout
 from aerialpush.random_streams import RandomStreams, philox4x32, stream_keys
-from aerialpush.rollout import rollout
 
 
 def _words(values):

@@ -6,12 +6,12 @@ gradients with respect to the initial state, every substep's external force, the
 mass (the push's kernels below, without the vehicle).
 `rollout_vehicle(initial_state, rotor_thrust, command, mode)` simulates the vehicle in free flight
 (no contacts) and returns its states and rotor thrusts, differentiable in the initial state and
-every substep's command (kernels/diff_vehicle.py). `rollout_push(vehicle_state, rotor_thrust,
+every substep's command (kernels/diff/vehicle.py). `rollout_push(vehicle_state, rotor_thrust,
 object_state, command, friction, object_mass, object_force, mode)` simulates both, the arm pushing
 the object on the table, and returns a `PushTrajectory` (vehicle [S + 1, N, 13], rotor thrusts
-[S + 1, N, 4], object [S + 1, N, 13]) differentiable in every input (kernels/diff_push.py; its
-contact solver's adjoint is written by hand, kernels/diff_solver.py, the rest is Taichi's reverse
-mode). Gradients are checked against central differences in float64 (tests/diff_gradcheck.py);
+[S + 1, N, 4], object [S + 1, N, 13]) differentiable in every input (kernels/diff/push.py; its
+contact solver's adjoint is written by hand, kernels/diff/solver.py, the rest is Taichi's reverse
+mode). Gradients are checked against central differences in float64 (tests/diff/gradcheck.py);
 in float32 the forward pass agrees with the simulator (1e-5 m over 200 substeps) and the push's
 gradients agree with float64's within 1 %. `aerialpush identify` runs in float64.
 
@@ -20,7 +20,7 @@ What the gradient is where the dynamics is not smooth
 The gradient is that of the discrete simulator (4 Gauss-Seidel sweeps per substep, as in the
 forward solver), taken with the contact topology of each substep held fixed: which points box_box
 produced, of which kind, in which order. Between topology changes the discrete map is piecewise
-smooth and the gradient is exact (it matches central finite differences; tests/test_diff_rollouts.py).
+smooth and the gradient is exact (it matches central finite differences; tests/diff/test_rollouts.py).
 
 - Stick / slip: the friction impulse is the Coulomb-disc projection of the sticking impulse.
   While sliding (the unprojected impulse outside the disc) it is mu * lambda_n along the slip
@@ -40,7 +40,7 @@ smooth and the gradient is exact (it matches central finite differences; tests/t
 Smoothing (`rollout_push(smoothing=tau)`, off by default, so the simulator's physics is
 unchanged unless asked for): the normal clamp max(x, 0) becomes s softplus(x / s) with
 s = tau m_n g dt, and the friction disc's projection lambda_t / max(r, 1) (r = |lambda_t| /
-(mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1) (kernels/diff_solver.py); the twist clamp
+(mu lambda_n)) becomes lambda_t / smoothmax_tau(r, 1) (kernels/diff/solver.py); the twist clamp
 stays hard. `rollout_cube` keeps the forward laws.
 """
 

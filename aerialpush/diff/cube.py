@@ -1,6 +1,6 @@
 """`rollout_cube`: the object alone on the table, simulated with gradients (torch autograd).
 
-It runs on the push's kernels with the vehicle left out (`kernels.diff_push.PushRollout` with
+It runs on the push's kernels with the vehicle left out (`kernels.diff.push.PushRollout` with
 `simulate_vehicle=False`: the vehicle is carried along unchanged and takes part in no contact),
 so the cube has the push's physics, contact solver and adjoint, in checkpointed segments
 (aerialpush/diff/segments.py). `loss.backward()` gives the gradients with respect to the initial
@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import torch
 
-from aerialpush.assets_io import SceneAssets
 from aerialpush.config import SimConfig
 from aerialpush.diff.push import DEFAULT_SEGMENT, MODES, push_rollout_kernels, run_rollout
-from aerialpush.kernels import diff_push as kp
 from aerialpush.kernels.constants import STATE_WIDTH
-from aerialpush.runtime import torch_dtype
+from aerialpush.kernels.diff import push as kp
+from aerialpush.sim.assets import SceneAssets
+from aerialpush.sim.runtime import torch_dtype
 
 
 def cube_rollout_kernels(

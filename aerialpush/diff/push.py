@@ -1,6 +1,6 @@
 """`rollout_push`: the vehicle pushing the object with its arm, simulated with gradients.
 
-The forward pass runs `kernels.diff_push.PushRollout` segment by segment through the forward
+The forward pass runs `kernels.diff.push.PushRollout` segment by segment through the forward
 simulator's controller, motor, contact and rigid-body laws; `loss.backward()` reruns each segment
 but the last and runs Taichi's reverse-mode kernels through it (aerialpush/diff/segments.py) and
 gives the gradients with respect to the initial states, the initial rotor thrusts, every
@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import torch
 
-from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
 from aerialpush.diff.segments import SegmentedRollout
 from aerialpush.kernels import constants as kc
-from aerialpush.kernels import diff_push as kp
-from aerialpush.runtime import init_taichi, torch_dtype
+from aerialpush.kernels.diff import push as kp
+from aerialpush.sim.assets import SceneAssets, load_assets, world_params
+from aerialpush.sim.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
 # substeps per checkpointed segment (1 s at the default 5 ms substep; for 256 envs its fields
@@ -120,7 +120,7 @@ def rollout_push(
             are then those of a rollout that ignored it).
         smoothing: a temperature tau >= 0 on the contact laws (0, the default: the forward
             simulator's laws). Above 0 the normal impulse clamp becomes a softplus and the
-            Coulomb disc's projection a rounded one (`kernels.diff_solver.ManifoldRows`): the
+            Coulomb disc's projection a rounded one (`kernels.diff.solver.ManifoldRows`): the
             trajectory then differs from the simulator's, and its derivative has no jumps at
             stick/slip and impulse onset.
 

@@ -9,7 +9,7 @@ the price of rerunning every segment but the last: the last one's fields still h
 forward pass left there unless another rollout of the same kernels ran in between (a version
 count on the kernels object tells), so a rollout of S <= K substeps is not rerun at all.
 
-The kernels object (e.g. `kernels.diff_push.PushRollout`) provides `num_envs`, `segment`,
+The kernels object (e.g. `kernels.diff.push.PushRollout`) provides `num_envs`, `segment`,
 `unsupported` (a per-env count of substeps outside what it differentiates) and the kernels
 `load(state, inputs, params, steps)`, `run(steps, mode)` (the segment forward), `substep_grad(t,
 mode)`, `trajectory(out, steps, grad)`, `seed(g, steps)` and `input_grads(inputs, params, steps)`.

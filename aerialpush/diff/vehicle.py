@@ -1,6 +1,6 @@
 """`rollout_vehicle`: the vehicle in free flight, simulated with gradients (torch autograd).
 
-The forward pass runs `kernels.diff_vehicle.VehicleRollout` substep by substep through the forward
+The forward pass runs `kernels.diff.vehicle.VehicleRollout` substep by substep through the forward
 simulator's controller, motor and rigid-body laws and keeps every state; `loss.backward()` runs
 Taichi's reverse-mode kernels from the last substep to the first and gives the gradients with
 respect to the initial state, the initial rotor thrusts and every substep's command.
@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import torch
 
-from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
 from aerialpush.diff.field_version import bump_version
 from aerialpush.kernels import constants as kc
-from aerialpush.kernels.diff_vehicle import VehicleRollout
-from aerialpush.runtime import init_taichi, torch_dtype
+from aerialpush.kernels.diff.vehicle import VehicleRollout
+from aerialpush.sim.assets import SceneAssets, load_assets, world_params
+from aerialpush.sim.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
 _rollouts: dict[tuple, VehicleRollout] = {}  # compiled per (N, S, params): fields have fixed shapes

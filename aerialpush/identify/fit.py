@@ -10,11 +10,11 @@ from dataclasses import dataclass
 
 import torch
 
-from aerialpush.assets_io import SceneAssets, load_assets, world_params
 from aerialpush.config import SimConfig
 from aerialpush.diff.push import rollout_push
 from aerialpush.identify.observation import ObservationError, PushObservation
 from aerialpush.identify.profile import PushProfile
+from aerialpush.sim.assets import SceneAssets, load_assets, world_params
 
 
 @dataclass(frozen=True)

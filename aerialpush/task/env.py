@@ -1,0 +1,331 @@
+"""`PushEnv`: the batched push environment (torch tensors, Dreamer-style flags, NEXT_STEP autoreset).
+
+    import aerialpush as ap
+    env = ap.PushEnv(ap.EnvConfig(num_envs=32, task="alternating", depth=True, seed=0))
+    obs = env.reset()          # dict of torch tensors
+    obs = env.step(action)     # action: float tensor [N, 4] in [-1, 1]
+
+The step that ends an episode returns its last observation with `is_last` (and `is_terminal` for a
+true termination, not the time limit); the next `step` resets that env, ignores its action, and
+returns `is_first` with reward 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from aerialpush.config import EnvConfig, env_ids, friction_values
+from aerialpush.random_streams import RandomStreams, stream_keys
+from aerialpush.sim.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyViews
+from aerialpush.sim.simulator import Simulator, Touch
+from aerialpush.task import push as task
+from aerialpush.task.logic import TaskKernels, task_params
+
+PRIVILEGED_PREFIX = "priv/"
+
+
+def privileged_bodies(obs: dict[str, torch.Tensor]) -> BodyViews:
+    """The true body states carried by an observation's `priv/...` entries."""
+    parts = {
+        body: BodyView(**{name: obs[f"{PRIVILEGED_PREFIX}{body}_{name}"] for name in BODY_FIELDS})
+        for body in BODY_NAMES
+    }
+    return BodyViews(**parts)
+
+
+class PushEnv:
+    """N push-task episodes in lockstep on one `Simulator` (`env.sim`).
+
+    Observation dict (all batch first): `state` [N, 16] float32 (docs/spec.md section 5), `depth` [N, 1, H, W]
+    float32 in [0, 1] when enabled, `reward` [N] float32, `is_first`, `is_last`, `is_terminal` [N]
+    bool, and `log/...` [N] float32 entries: `log/goals_completed` (this episode so far), one
+    `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`, and `log/end_cause`:
+    on the step that ends an episode the index of its cause in `task.END_CAUSES` (0 otherwise).
+
+    Privileged entries `priv/<body>_<field>` (vehicle and object pos [N, 3] m, quat [N, 4],
+    vel [N, 3] m/s, omega [N, 3] rad/s, in W) and `priv/goal_xy` [N, 2] m are the true state for
+    privileged baselines (the scripted pusher) and for rendering. Like `log/...` they are not part
+    of `obs_space`: learners and replay never see them.
+    """
+
+    action_dim = 4
+
+    def __init__(self, config: EnvConfig | None = None):
+        self.config = config or EnvConfig()
+        cfg = self.config
+        self.num_envs = cfg.num_envs
+        self.sim = Simulator(cfg.num_envs, cfg.sim)
+        self.device = self.sim.device
+        self.sim.set_friction(torch.tensor(friction_values(cfg), dtype=self.sim.dtype))
+        assets = self.sim.assets
+        self._m_origin = torch.tensor(
+            assets.manipulator_origin, device=self.device, dtype=self.sim.dtype
+        )
+        self._goals = task.GoalSampler(
+            cfg,
+            assets.table_top_size,
+            assets.object_start[2],
+            self.device,
+            self.random_streams("goals", device="cpu"),
+        )
+        self._table_centre = torch.tensor([0.0, 0.0, assets.table_top_z], device=self.device)
+        self._start_streams = self.random_streams("start", device="cpu")
+        n, dev = cfg.num_envs, self.device
+        self.goal_xy = torch.zeros(n, 2, device=dev)
+        self.prev_object_xy = torch.zeros(n, 2, device=dev)
+        self.goals_completed = torch.zeros(n, dtype=torch.int64, device=dev)
+        # episode step, steps of vehicle contact, steps of the cube off the table: columns of
+        # one int32 buffer (the task kernel updates it in place), named by views
+        self._counters = torch.zeros(n, 3, dtype=torch.int32, device=dev)
+        self.episode_step, self.contact_steps, self.off_table_steps = self._counters.unbind(1)
+        self._task_kernels = None
+        if cfg.task_logic == "kernel":
+            params = task_params(cfg, assets.manipulator_origin, assets.table_top_z)
+            self._task_kernels = TaskKernels(n, params, dev)
+        self._needs_reset = torch.ones(n, dtype=torch.bool, device=dev)
+        self._contact_limit = round(cfg.contact_timeout / cfg.control_dt)
+        self._off_table_limit = round(cfg.object_off_table_timeout / cfg.control_dt)
+        self._depth_buf = (
+            torch.zeros(n, 1, cfg.depth_size, cfg.depth_size, device=dev, dtype=self.sim.dtype)
+            if cfg.depth
+            else None
+        )
+
+    # ------------------------------------------------------------------ specs
+    @property
+    def obs_space(self) -> dict[str, tuple[tuple[int, ...], torch.dtype]]:
+        """Name -> (per-env shape, dtype) of the model inputs and flags."""
+        space = {
+            "state": ((task.STATE_DIM,), torch.float32),
+            "reward": ((), torch.float32),
+            "is_first": ((), torch.bool),
+            "is_last": ((), torch.bool),
+            "is_terminal": ((), torch.bool),
+        }
+        if self.config.depth:
+            size = self.config.depth_size
+            space["depth"] = ((1, size, size), torch.float32)
+        return space
+
+    @property
+    def act_space(self) -> tuple[tuple[int, ...], float, float]:
+        """(shape, low, high) of one env's action."""
+        return (self.action_dim,), -1.0, 1.0
+
+    # ------------------------------------------------------------------ API
+    def seed(self, seed: int) -> None:
+        """Restart the random-goal (and start-bearing) streams from `seed` in place of the
+        config's (the next resets draw from them)."""
+        self._goals.streams = self.random_streams("goals", int(seed), device="cpu")
+        self._start_streams = self.random_streams("start", int(seed), device="cpu")
+
+    def random_streams(
+        self, purpose: str, seed: int | None = None, device: torch.device | str | None = None
+    ) -> RandomStreams:
+        """One random stream per env for `purpose` ("goals", "policy", ...), keyed by (seed
+        (default the config's), task, the env's friction, its `env_ids` entry): an env draws the
+        same numbers whatever batch it runs in. On the env's device unless `device` is given."""
+        cfg = self.config
+        keys = stream_keys(
+            cfg.seed if seed is None else seed,
+            cfg.task,
+            friction_values(cfg),
+            env_ids(cfg),
+            purpose,
+        )
+        return RandomStreams(keys, self.device if device is None else device)
+
+    def reset(self, mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Start new episodes in all envs (or where mask [N] is True); returns the observation."""
+        mask = self._check_mask(mask)
+        self._reset_envs(mask)
+        self._needs_reset &= ~mask
+        zeros = torch.zeros(self.num_envs, device=self.device)
+        terms = {name: zeros for name in task.REWARD_TERMS}
+        flags = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        return self._observe(zeros, terms, mask, flags, flags, zeros)
+
+    def step(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Advance 0.1 s with action [N, 4] in [-1, 1] (clipped); see the class docstring."""
+        action = self._check_action(action)
+        resetting = self._needs_reset.clone()
+        self.sim.command_action(action)
+        self.sim.step(self.config.substeps_per_step)
+        touch = self.sim.state_touch()
+        self._reset_envs(resetting)
+        live = ~resetting
+        if self._task_kernels is not None:
+            terms, obj_xy, done_goal, cause = self._task_kernels.rewards_and_endings(
+                self.sim.raw_state(), touch, self.goal_xy, self.prev_object_xy, live,
+                self._counters,
+            )  # fmt: skip
+            terms = terms.clone()  # the kernels' buffer is rewritten at the next step
+            reward = terms.sum(-1)
+            terms = dict(zip(task.REWARD_TERMS, terms.unbind(-1), strict=True))
+        else:
+            terms, obj_xy, done_goal, cause = self._task_step_torch(touch, live)
+            reward = sum(terms.values())
+
+        # completions switch the goal; the observation then refers to the new goal
+        if done_goal.any():
+            self.goals_completed += done_goal.long()
+            new = self._goals.next(self.goal_xy[done_goal], obj_xy[done_goal], done_goal)
+            self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
+
+        last = cause > 0
+        terminal = last & (cause != task.END_CAUSES.index("time_limit"))
+        self._needs_reset = last
+        obs = self._observe(reward, terms, resetting, last, terminal, cause)
+        self.prev_object_xy = obj_xy.clone()
+        return obs
+
+    def _task_step_torch(self, touch: torch.Tensor, live: torch.Tensor) -> tuple:
+        """The reference task logic in torch (aerialpush/task/push.py): (reward terms, object xy
+        [N, 2], goal done [N] bool, end cause [N] int64 with the time limit); updates the
+        counters. What the task kernels compute in one launch (`TaskKernels`)."""
+        kin = self._kinematics()
+        obj_xy = kin.p_o[:, :2].float()
+        d_og = task.goal_distance(obj_xy, self.goal_xy)
+        delta = task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
+        terms = task.reward_terms(
+            kin, delta, d_og, self.config.reward, self.config.completion_radius
+        )
+        terms = {k: torch.where(live, v.float(), 0.0) for k, v in terms.items()}
+        done_goal = live & (d_og < self.config.completion_radius)
+        self.episode_step += live.int()
+        cause = self._termination_cause(kin, touch)
+        cause = torch.where(live, cause, 0)
+        time_up = live & (self.episode_step >= self.config.episode_steps)
+        cause = torch.where(time_up & (cause == 0), task.END_CAUSES.index("time_limit"), cause)
+        return terms, obj_xy, done_goal, cause
+
+    # ------------------------------------------------------------------ internals
+    def _kinematics(self) -> task.Kinematics:
+        return task.kinematics(self.sim.bodies(), self._m_origin)
+
+    def _reset_envs(self, mask: torch.Tensor) -> None:
+        if not mask.any():
+            return
+        self.sim.reset(mask)
+        if self.config.start_bearing_spread > 0:
+            self._spread_vehicle_start(mask)
+        start_xy = self.sim.start_bodies().object.pos[:2].float().expand(int(mask.sum()), 2)
+        self.goal_xy[mask] = self._goals.first(start_xy, mask).to(self.goal_xy.dtype)
+        self.prev_object_xy[mask] = start_xy
+        for counter in (
+            self.goals_completed,
+            self.episode_step,
+            self.contact_steps,
+            self.off_table_steps,
+        ):
+            counter[mask] = 0
+
+    def _spread_vehicle_start(self, mask: torch.Tensor) -> None:
+        """Move the masked envs' vehicles (just reset) to a start bearing about the cube's start
+        (EnvConfig.start_bearing_spread), facing the cube."""
+        start = self.sim.start_bodies()
+        offset = (start.vehicle.pos[:2] - start.object.pos[:2]).float()
+        radius, usual = float(offset.norm()), math.atan2(float(offset[1]), float(offset[0]))
+        u = self._start_streams.uniform((1,), mask.cpu())[:, 0].to(self.device)
+        bearing = usual + (2.0 * u - 1.0) * self.config.start_bearing_spread
+        n = self.num_envs
+        pos = start.vehicle.pos.expand(n, 3).clone()
+        quat = start.vehicle.quat.expand(n, 4).clone()
+        pos[mask, 0] = start.object.pos[0] + radius * torch.cos(bearing).to(pos.dtype)
+        pos[mask, 1] = start.object.pos[1] + radius * torch.sin(bearing).to(pos.dtype)
+        yaw = (bearing - usual).to(quat.dtype)  # the usual start faces the cube at yaw 0
+        quat[mask] = 0.0
+        quat[mask, 0], quat[mask, 3] = torch.cos(0.5 * yaw), torch.sin(0.5 * yaw)
+        self.sim.set_state(mask, vehicle_pos=pos, vehicle_quat=quat)
+
+    def _termination_cause(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
+        """[N] int64: the index in task.END_CAUSES of the termination that holds, 0 if none
+        (updates the contact and off-table counters)."""
+        cfg = self.config
+        room = touch[:, Touch.VEHICLE_ROOM].bool()
+        table = touch[:, Touch.VEHICLE_TABLE].bool() & (not cfg.eval_mode)
+        self.contact_steps.copy_(torch.where(room | table, self.contact_steps + 1, 0))
+        on_table = touch[:, Touch.OBJECT_TABLE].bool()
+        self.off_table_steps.copy_(torch.where(on_table, 0, self.off_table_steps + 1))
+        far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
+        broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
+        contact_up = self.contact_steps >= self._contact_limit
+        causes = (  # in the order of task.END_CAUSES: the first that holds is reported
+            ("non_finite", broken),
+            ("too_far", far),
+            ("object_off_table", self.off_table_steps >= self._off_table_limit),
+            ("vehicle_table_contact", contact_up & table),
+            ("vehicle_room_contact", contact_up & ~table),
+        )
+        cause = torch.zeros(self.num_envs, dtype=torch.int64, device=self.device)
+        for name, holds in reversed(causes):
+            cause = torch.where(holds, task.END_CAUSES.index(name), cause)
+        return cause
+
+    def _state_vector(self, first: torch.Tensor) -> torch.Tensor:
+        """[N, 16] float32, a new tensor: the observation against the current goals."""
+        if self._task_kernels is not None:
+            return self._task_kernels.observation(
+                self.sim.raw_state(), self.goal_xy, self._goals.goal_z, self.prev_object_xy, first
+            )
+        kin = self._kinematics()
+        obj_xy = kin.p_o[:, :2].float()
+        d_og = task.goal_distance(obj_xy, self.goal_xy)
+        delta = torch.where(
+            first, 0.0, task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
+        )
+        goal = self._goals.with_height(self.goal_xy).to(kin.p_m.dtype)
+        state = task.observation(kin, goal, d_og.to(kin.p_m.dtype), delta.to(kin.p_m.dtype))
+        return state.float()
+
+    def _observe(self, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
+        obs = {
+            "state": self._state_vector(first),
+            "reward": reward.float(),
+            "is_first": first.clone(),
+            "is_last": last.clone(),
+            "is_terminal": terminal.clone(),
+            "log/goals_completed": self.goals_completed.float(),
+            "log/friction": self.sim.friction.float(),
+            "log/episode_step": self.episode_step.float(),
+            "log/end_cause": cause.float(),
+        }
+        for name, value in terms.items():
+            obs[f"log/reward_{name}"] = value.float()
+        bodies = self.sim.bodies()
+        for body in BODY_NAMES:
+            for name in BODY_FIELDS:
+                obs[f"{PRIVILEGED_PREFIX}{body}_{name}"] = getattr(
+                    getattr(bodies, body), name
+                ).clone()
+        obs[f"{PRIVILEGED_PREFIX}goal_xy"] = self.goal_xy.clone()
+        if self._depth_buf is not None:
+            obs["depth"] = (
+                self.sim.render_depth(self.config.depth_size, out=self._depth_buf).float().clone()
+            )
+        return obs
+
+    def _check_mask(self, mask) -> torch.Tensor:
+        if mask is None:
+            return torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        mask = torch.as_tensor(mask, device=self.device)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"reset mask must have shape [{self.num_envs}], got {tuple(mask.shape)}"
+            )
+        return mask.bool()
+
+    def _check_action(self, action) -> torch.Tensor:
+        action = torch.as_tensor(action)
+        if action.shape != (self.num_envs, self.action_dim):
+            raise ValueError(
+                f"action must have shape [{self.num_envs}, {self.action_dim}], got {tuple(action.shape)}"
+            )
+        if not action.is_floating_point():
+            raise ValueError(f"action must be a float tensor, got dtype {action.dtype}")
+        if not torch.isfinite(action).all():
+            bad = (~torch.isfinite(action)).any(-1).nonzero().flatten().tolist()
+            raise ValueError(f"action has non-finite values in envs {bad}")
+        return action.to(device=self.device, dtype=self.sim.dtype)

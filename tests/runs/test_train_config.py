@@ -1,0 +1,73 @@
+"""TrainConfig presets, dotted `--set` overrides and the dict round trip used by checkpoints."""
+
+import json
+
+import pytest
+
+from aerialpush.config_io import apply_overrides, from_dict, to_dict
+from aerialpush.runs.train_config import PRESETS, TrainConfig, preset
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_round_trip_through_json(name):
+    config = preset(name)
+    again = from_dict(TrainConfig, json.loads(json.dumps(to_dict(config))))
+    assert again == config
+
+
+def test_the_depth_preset_is_the_cpu_preset_with_the_papers_inputs():
+    cpu, depth = preset("cpu"), preset("cpu-depth")
+    assert depth.env.depth and depth.env.depth_size == 64
+    assert depth.agent == cpu.agent and depth.hours == cpu.hours
+    image_bytes = 2 * depth.env.depth_size**2  # float16 in the replay
+    # the replay and its saved copy within half of the 2-core machine's 24 GiB
+    assert 2 * depth.replay_capacity * image_bytes < 12 * 2**30
+    with pytest.raises(ValueError, match="no PPO variant"):
+        preset("cpu-depth", algo="ppo")
+
+
+def test_overrides_reach_nested_fields_with_their_types():
+    config = apply_overrides(
+        preset("debug"),
+        [
+            "agent.behavior.horizon=7",
+            "agent.model_lr=1e-3",
+            "env.depth=true",
+            "eval_frictions=[0.2, 0.5]",
+            "prefill_policy=scripted",
+        ],
+    )
+    assert config.agent.behavior.horizon == 7
+    assert config.agent.model_lr == 1e-3
+    assert config.env.depth is True
+    assert config.eval_frictions == (0.2, 0.5)
+    assert config.prefill_policy == "scripted"
+    assert preset("debug").agent.behavior.horizon != 7  # presets are not mutated
+
+
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("nonsense=1", "unknown config key 'nonsense'"),
+        ("agent.behavior.nope=1", "unknown config key"),
+        ("batch=two", "cannot parse 'two'"),
+        ("batch=2.5", "expected an integer"),
+        ("env.depth=3", "expected true or false"),
+        ("agent=1", "is a group"),
+        ("batch", "expects key=value"),
+        ("batch=0", "batch must be >= 1"),
+        ("prefill_policy=magic", "prefill policy must be one of"),
+        ("env.task=circle", "unknown task 'circle'"),
+        ("agent.behavior.actor_grad=magic", "actor_grad must be"),
+    ],
+)
+def test_bad_overrides_name_the_problem(assignment, message):
+    with pytest.raises(ValueError, match=message):
+        apply_overrides(preset("debug"), [assignment])
+
+
+def test_unknown_fields_in_a_saved_config_are_rejected():
+    data = to_dict(preset("debug"))
+    data["mystery"] = 1
+    with pytest.raises(ValueError, match="mystery"):
+        from_dict(TrainConfig, data)
