@@ -47,14 +47,6 @@ def _policy_source(policy: str | None, checkpoint: Path | None, seed: int, sampl
     return policy_source(policy, checkpoint, seed, sample=sample)
 
 
-def _parse_prefill(text: str) -> tuple[str, int]:
-    """`scripted:STEPS` or `random:STEPS` -> (policy, env steps)."""
-    name, _, steps = text.partition(":")
-    if not steps.strip().isdigit():
-        raise ValueError(f"--prefill expects POLICY:STEPS (e.g. scripted:64000), got {text!r}")
-    return name.strip(), int(steps)
-
-
 @app.command()
 def train(
     preset: str = typer.Option("cpu", help="debug | cpu | cpu-depth | paper"),
@@ -80,108 +72,73 @@ def train(
     """Train DreamerV3 (or PPO) on the push task; metrics, checkpoints and config land in --logdir.
 
     With --seeds, one run per seed in <logdir>/seed<k> (in turn here, or as Ray tasks with --ray)."""
-    import dataclasses
-
-    from aerialpush.config_io import apply_overrides
     from aerialpush.runs.checkpoint import LATEST, CheckpointError
-    from aerialpush.runs.train_config import preset as preset_config
-    from aerialpush.training.train import load_run_config
-    from aerialpush.training.train import train as run_training
+    from aerialpush.training.options import TrainOptions, plan_runs
 
-    def make_config(resume_dir: Path | None, run_seed: int | None):
-        if resume_dir is not None:
-            config = load_run_config(resume_dir)
-            if algo is not None and algo != config.algo:
-                raise ValueError(
-                    f"--resume: the run in {resume_dir} trains {config.algo}, not {algo}"
-                )
-        else:
-            config = preset_config(preset, algo or "dreamer")
-        if prefill is not None and config.algo != "dreamer":
-            raise ValueError("--prefill seeds DreamerV3's replay; PPO has none")
-        env_changes = {}
-        if task is not None:
-            env_changes["task"] = task
-        if envs is not None:
-            env_changes["num_envs"] = envs
-        if depth is not None:
-            env_changes["depth"] = depth
-        if device is not None:
-            env_changes["sim"] = dataclasses.replace(config.env.sim, arch=device)
-        changes = {}
-        if env_changes:
-            changes["env"] = config.env.replace(**env_changes)
-        chosen_seed = seed if run_seed is None else run_seed
-        for name, value in (
-            ("steps", steps),
-            ("hours", hours),
-            ("seed", chosen_seed),
-            ("device", device),
-        ):
-            if value is not None:
-                changes[name] = value
-        if prefill is not None:
-            changes["prefill_policy"], changes["prefill_steps"] = _parse_prefill(prefill)
-        return apply_overrides(config.replace(**changes), set_ or [])
-
+    options = TrainOptions(
+        preset=preset,
+        algo=algo,
+        task=task,
+        num_envs=envs,
+        steps=steps,
+        hours=hours,
+        seed=seed,
+        device=device,
+        depth=depth,
+        prefill=prefill,
+        overrides=tuple(set_ or ()),
+    )
     try:
-        if logdir.exists() and not logdir.is_dir():
-            raise ValueError(f"--logdir {logdir} exists and is not a directory")
-        if seeds is not None or ray is not None:
-            from aerialpush.training.seed_runs import parse_seeds, plan_seed_runs
+        if ray is not None and seeds is None:
+            raise ValueError("--ray trains one run per seed: give --seeds (e.g. --seeds 0,1)")
+        runs = plan_runs(options, logdir, resume, seeds)
+        if ray is not None:
+            from aerialpush.cluster.connection import check_address, require_ray
 
-            if seeds is None:
-                raise ValueError("--ray trains one run per seed: give --seeds (e.g. --seeds 0,1)")
-            if seed is not None:
-                raise ValueError("give either --seed or --seeds, not both")
-            runs = plan_seed_runs(parse_seeds(seeds), logdir, resume, make_config)
-            if ray is not None:
-                from aerialpush.cluster.connection import check_address, require_ray
-
-                require_ray()
-                check_address(ray)
-                if cpus_per_run < 1:
-                    raise ValueError(f"--cpus-per-run must be >= 1, got {cpus_per_run}")
-        else:
-            if resume and not (logdir / LATEST).is_file():
-                raise ValueError(f"--resume: no checkpoint {logdir / LATEST}")
-            config = make_config(logdir if resume else None, None)
-            if not resume and (logdir / LATEST).exists():
-                raise ValueError(f"{logdir} already holds a run; pass --resume or another --logdir")
+            require_ray()
+            check_address(ray)
+            if cpus_per_run < 1:
+                raise ValueError(f"--cpus-per-run must be >= 1, got {cpus_per_run}")
     except (ValueError, CheckpointError) as e:
         _fail(str(e))
-    if seeds is not None:
-        from aerialpush.cluster.connection import RayUnavailable, connected
-        from aerialpush.cluster.train import train_on_ray
-        from aerialpush.training.seed_runs import train_in_turn
+    if seeds is None:
+        from aerialpush.training.train import train as run_training
 
-        try:
-            if ray is None:
-                summaries = train_in_turn(runs, resume, sys.stderr.isatty(), typer.echo)
-            else:
-                with connected(ray):
-                    results = train_on_ray(runs, resume, cpus_per_run, gpus_per_run, typer.echo)
-                summaries = [r["summary"] for r in results]
-        except RayUnavailable as e:
-            _fail(str(e))
-        for run, summary in zip(runs, summaries, strict=True):
-            c = summary["counters"]
-            typer.echo(
-                f"seed {run.seed}: {c['env_steps']} env steps, {c['updates']} updates; "
-                f"checkpoint {run.logdir / LATEST}"
-            )
+        summary = run_training(
+            runs[0].config,
+            logdir,
+            resume=resume,
+            show_progress=sys.stderr.isatty(),
+            echo=typer.echo,
+        )
+        c = summary["counters"]
+        typer.echo(
+            f"{'interrupted' if summary['interrupted'] else 'done'}: {c['env_steps']} env steps, "
+            f"{c['updates']} updates, {c['seconds'] / 60:.1f} min; checkpoint {logdir / LATEST}"
+        )
+        for key, value in summary["eval"].items():
+            if key.count("/") == 2:
+                typer.echo(f"  {key}: {value:.2f}")
         return
-    summary = run_training(
-        config, logdir, resume=resume, show_progress=sys.stderr.isatty(), echo=typer.echo
-    )
-    c = summary["counters"]
-    typer.echo(
-        f"{'interrupted' if summary['interrupted'] else 'done'}: {c['env_steps']} env steps, "
-        f"{c['updates']} updates, {c['seconds'] / 60:.1f} min; checkpoint {logdir / LATEST}"
-    )
-    for key, value in summary["eval"].items():
-        if key.count("/") == 2:
-            typer.echo(f"  {key}: {value:.2f}")
+    from aerialpush.cluster.connection import RayUnavailable, connected
+    from aerialpush.cluster.train import train_on_ray
+    from aerialpush.training.seed_runs import train_in_turn
+
+    try:
+        if ray is None:
+            summaries = train_in_turn(runs, resume, sys.stderr.isatty(), typer.echo)
+        else:
+            with connected(ray):
+                results = train_on_ray(runs, resume, cpus_per_run, gpus_per_run, typer.echo)
+            summaries = [r["summary"] for r in results]
+    except RayUnavailable as e:
+        _fail(str(e))
+    for run, summary in zip(runs, summaries, strict=True):
+        c = summary["counters"]
+        typer.echo(
+            f"seed {run.seed}: {c['env_steps']} env steps, {c['updates']} updates; "
+            f"checkpoint {run.logdir / LATEST}"
+        )
 
 
 CHECKPOINT_HELP = "a trained agent: checkpoint file or run directory (from `aerialpush train`)"
@@ -483,6 +440,7 @@ def identify(
     from aerialpush.identify.observation import load_observation
     from aerialpush.identify.observation import save_observation as write_observation
     from aerialpush.identify.plot import plot_fit
+    from aerialpush.identify.trials import Trial, simulated_trials, trial_statistics
 
     try:
         if (observation is None) == (simulate is None):
@@ -499,18 +457,9 @@ def identify(
             if path is not None:
                 check_writable(path)
         config = id_fit.IdentifyConfig(estimate_mass=mass)
-        results, first = [], None
-        for k in range(trials):
-            if simulate is not None:
-                seen = id_fit.simulate_observation(simulate, simulate_mass, noise, seed + k)
-            else:
-                seen = load_observation(observation)
-            if first is None:
-                first = seen
-                if save_observation is not None:
-                    write_observation(seen, save_observation)
-            results.append(id_fit.identify(seen, config))
-            r = results[-1]
+
+        def report(trial: Trial) -> None:
+            r = trial.result
             line = f"friction {r.friction:.4f} +- {r.friction_sigma:.4f}"
             if mass:
                 line += f", mass {r.mass:.4f} +- {r.mass_sigma:.4f} kg"
@@ -518,26 +467,30 @@ def identify(
                 f"{line}; rms error {1000 * r.rms_error:.2f} mm; {r.seconds:.1f} s, "
                 f"{r.rollouts} rollouts of {id_fit.BATCH} envs"
             )
+
+        if simulate is not None:
+            trials_run = simulated_trials(
+                simulate, trials, noise, seed, simulate_mass, config, on_trial=report
+            )
+        else:
+            seen = load_observation(observation)
+            trials_run = [Trial(seen, id_fit.identify(seen, config))]
+            report(trials_run[0])
+        if save_observation is not None:
+            write_observation(trials_run[0].observation, save_observation)
     except ValueError as e:  # ObservationError included: a bad file, or an unidentifiable push
         _fail(str(e))
+    first, results = trials_run[0].observation, [trial.result for trial in trials_run]
     payload = {"friction": results[0].friction, "result": results[0].summary()}
     if simulate is not None:
         payload["true_friction"] = simulate
         payload["noise"] = noise
         if trials > 1:
-            hits = [abs(r.friction - simulate) <= r.friction_sigma for r in results]
-            errors = [abs(r.friction - simulate) for r in results]
-            payload["trials"] = {
-                "count": trials,
-                "coverage_1sigma": sum(hits) / trials,
-                "max_abs_error": max(errors),
-                "mean_seconds": sum(r.seconds for r in results) / trials,
-                "estimates": [r.friction for r in results],
-                "sigmas": [r.friction_sigma for r in results],
-            }
+            stats = trial_statistics(results, simulate)
+            payload["trials"] = stats
             typer.echo(
-                f"{trials} trials: 1-sigma coverage {100 * sum(hits) / trials:.0f} %, "
-                f"max |error| {max(errors):.4f}"
+                f"{trials} trials: 1-sigma coverage {100 * stats['coverage_1sigma']:.0f} %, "
+                f"max |error| {stats['max_abs_error']:.4f}"
             )
     if out is not None:
         write_json_atomic(out, payload)

@@ -6,9 +6,9 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 TASKS = ("alternating", "random")
-TASK_LOGIC = ("kernel", "torch")  # EnvConfig.task_logic
 FRICTION_MIN = 0.0
 FRICTION_MAX = 2.0
 # the evaluation protocol (docs/spec.md section 9)
@@ -64,6 +64,10 @@ class RewardConfig:
 class EnvConfig:
     """The push task: batch size, goals, friction, observation, episode and termination rules."""
 
+    # fields of earlier versions, still read from saved configs when they hold the one value
+    # left: task_logic ("kernel"; the torch task logic is now the tests' reference)
+    RETIRED_FIELDS: ClassVar[dict[str, object]] = {"task_logic": "kernel"}
+
     num_envs: int = 32
     task: str = "alternating"  # "alternating" | "random"
     friction: float | tuple[float, ...] | None = None  # object-table mu: None = training spread
@@ -92,10 +96,6 @@ class EnvConfig:
     # of the usual one (behind the cube, on -x), from the env's own stream. 0: the fixed start.
     # A training-env option (evaluation builds its envs with the fixed start).
     start_bearing_spread: float = 0.0
-    # where the per-step task logic (reward, goals, terminations, observation) runs: "kernel"
-    # (one Taichi launch each, aerialpush/task/logic.py) or "torch" (aerialpush/task/push.py, the
-    # reference); the two agree to float rounding (tests/task/test_logic.py)
-    task_logic: str = "kernel"
     reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
@@ -127,10 +127,6 @@ class EnvConfig:
                     f"env_ids must be {self.num_envs} whole numbers >= 0, got {self.env_ids!r}"
                 )
             object.__setattr__(self, "env_ids", ids)
-        if self.task_logic not in TASK_LOGIC:
-            raise ValueError(
-                f"task_logic must be one of {', '.join(TASK_LOGIC)}, got {self.task_logic!r}"
-            )
         spread = self.start_bearing_spread
         if isinstance(spread, bool) or not (
             isinstance(spread, (int, float)) and 0.0 <= spread <= math.pi

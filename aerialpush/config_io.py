@@ -30,9 +30,19 @@ def _convert(tp, value):
 
 
 def from_dict(cls, data: dict):
-    """Rebuild dataclass `cls` from `to_dict` output; unknown keys are an error."""
+    """Rebuild dataclass `cls` from `to_dict` output; unknown keys are an error. A field `cls`
+    lists in `RETIRED_FIELDS` (name -> the one value still honoured) is dropped when it holds
+    that value, so that configs saved by earlier versions load, and is an error otherwise."""
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls) if f.init}
+    retired = getattr(cls, "RETIRED_FIELDS", {})
+    for name in set(data) & set(retired) - names:
+        if data[name] != retired[name]:
+            raise ValueError(
+                f"{cls.__name__}.{name} = {data[name]!r} is no longer supported "
+                f"(only {retired[name]!r}, which is now the only behaviour)"
+            )
+    data = {k: v for k, v in data.items() if k in names or k not in retired}
     unknown = set(data) - names
     if unknown:
         raise ValueError(f"unknown {cls.__name__} field(s): {', '.join(sorted(unknown))}")

@@ -30,6 +30,7 @@ import torch
 
 from aerialpush.identify.fit import BATCH, IdentifyConfig, PushModel, identify, simulate_observation
 from aerialpush.identify.observation import load_observation, save_observation
+from aerialpush.identify.trials import simulated_trials, trial_statistics
 from aerialpush.sim.assets import load_assets
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -195,22 +196,13 @@ def main() -> None:
         out["first_fits_1mm"] = first_fits(args.frictions, 0.001)
     coverage = {}
     for noise_mm in (1.0, 5.0) if args.trials > 0 else ():
-        hits, errors, sigmas, seconds = 0, [], [], []
-        for k in range(args.trials):
-            seen = simulate_observation(0.3, noise=noise_mm / 1000, seed=100 + k)
-            r = identify(seen, config, assets)
-            hits += abs(r.friction - 0.3) <= r.friction_sigma
-            errors.append(r.friction - 0.3)
-            sigmas.append(r.friction_sigma)
-            seconds.append(r.seconds)
-        coverage[str(noise_mm)] = {
-            "trials": args.trials,
-            "coverage_1sigma": hits / args.trials,
-            "rms_error": math.sqrt(sum(e * e for e in errors) / len(errors)),
-            "mean_error": sum(errors) / len(errors),
-            "mean_sigma": sum(sigmas) / len(sigmas),
-            "mean_seconds": sum(seconds) / len(seconds),
+        trials = simulated_trials(0.3, args.trials, noise_mm / 1000, 100, None, config, assets)
+        stats = trial_statistics([trial.result for trial in trials], 0.3)
+        coverage[str(noise_mm)] = {"trials": stats["count"]} | {
+            key: stats[key]
+            for key in ("coverage_1sigma", "rms_error", "mean_error", "mean_sigma", "mean_seconds")
         }
+        hits = round(stats["coverage_1sigma"] * stats["count"])
         print(f"coverage at {noise_mm:g} mm: {hits}/{args.trials}", flush=True)
     out["coverage_mu_0.3"] = coverage
     out["load_average_at_end"] = os.getloadavg()

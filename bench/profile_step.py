@@ -1,7 +1,7 @@
 """Where one env step's time goes: contact solver sweeps and the rest of the physics substep (at
 hover), then, under random actions, the physics, the depth render and the rest of `PushEnv.step`
-(the task logic, in its kernels and, for comparison, in torch: EnvConfig.task_logic). Writes
-bench/results/profile.json.
+(the task logic, in its kernels and, for comparison, in the tests' torch reference,
+tests/task/reference_task.py). Writes bench/results/profile.json.
 
     python bench/profile_step.py [--envs 1024] [--out bench/results/profile.json]
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -18,6 +19,8 @@ import torch
 import aerialpush as ap
 
 RESULTS = Path(__file__).resolve().parent / "results"
+sys.path.insert(0, str(RESULTS.parents[1]))  # the repository root, for the tests' reference
+from tests.task.reference_task import TorchTaskLogic  # noqa: E402
 
 
 def _time(fn, repeats: int) -> float:
@@ -62,10 +65,11 @@ def main() -> None:
     out["ns_per_env_substep_per_sweep"] = 1e6 * per_sweep / (20 * n)
     out["ns_per_env_substep_without_solver_sweeps"] = 1e6 * (t1 - per_sweep) / (20 * n)
     # the full env step under random actions, split by timing the physics and the render inside it
-    cases = {"state": (False, "kernel"), "state_torch_task": (False, "torch")}
-    cases["depth"] = (True, "kernel")
-    for key, (depth, logic) in cases.items():
-        env = ap.PushEnv(ap.EnvConfig(num_envs=n, depth=depth, seed=0, task_logic=logic))
+    cases = {"state": (False, False), "state_torch_task": (False, True), "depth": (True, False)}
+    for key, (depth, torch_task) in cases.items():
+        env = ap.PushEnv(ap.EnvConfig(num_envs=n, depth=depth, seed=0))
+        if torch_task:
+            env.task_logic = TorchTaskLogic.of(env)
         parts = {"physics": 0.0, "render": 0.0}
         _time_calls(env.sim, "step", parts, "physics")
         _time_calls(env.sim, "render_depth", parts, "render")

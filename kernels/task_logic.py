@@ -1,7 +1,8 @@
 """The push task's per-step logic in two kernels over the exported state (docs/spec.md sections 5-7):
 reward terms, goal completion and the termination tests (`rewards_and_endings`), and the
-observation vector (`observation`). The torch functions of aerialpush/task/push.py are the reference;
-these compute the same quantities in one launch each, one thread per env.
+observation vector (`observation`), one launch each, one thread per env. This is the task's one
+implementation (aerialpush/task/logic.py launches it for PushEnv); tests/task/reference_task.py
+is the torch reference it is checked against.
 
 Inputs and outputs are ndarrays (torch tensors passed without copies): `state` [N, 2, 13] (vehicle,
 object; pos, quat, vel, omega, as Simulator.raw_state()), `touch` [N, 5] int32 flags, goals and
@@ -11,20 +12,43 @@ object positions [N, 2] float32, flags and counters int32.
 from dataclasses import dataclass
 
 from .backend import params_arg, ti
+from .bodies import OBJECT, VEHICLE
 from .constants import (
+    STATE_FIELDS,
     TOUCH_OBJECT_TABLE,
     TOUCH_VEHICLE_ROOM,
     TOUCH_VEHICLE_TABLE,
 )
 from .geometry import quat_to_mat, vec3
 
-NUM_TERMS = 4  # approach_xy, approach_z, progress, completion (aerialpush.task.push.REWARD_TERMS)
-STATE_DIM = 16
-# aerialpush.task.push.END_CAUSES, by index
-CAUSE_NON_FINITE, CAUSE_TOO_FAR, CAUSE_OFF_TABLE = 1, 2, 3
-CAUSE_TABLE, CAUSE_ROOM, CAUSE_TIME_LIMIT = 4, 5, 6
+# The reward terms, in the order of the `terms` columns; their sum is the reward.
+REWARD_TERMS = ("approach_xy", "approach_z", "progress", "completion")
+NUM_TERMS = len(REWARD_TERMS)
+# How an episode ended, logged as `log/end_cause` (the index; 0 while it runs). When several hold
+# at the same step, the first in this order (after "running") is reported: a non-finite state,
+# the vehicle too far, the cube off the table, vehicle contact with the table, with the room, and
+# the time limit last (a termination on the final step counts as the termination).
+END_CAUSES = (
+    "running",
+    "non_finite",
+    "too_far",
+    "object_off_table",
+    "vehicle_table_contact",
+    "vehicle_room_contact",
+    "time_limit",
+)
+CAUSE_NON_FINITE = END_CAUSES.index("non_finite")
+CAUSE_TOO_FAR = END_CAUSES.index("too_far")
+CAUSE_OFF_TABLE = END_CAUSES.index("object_off_table")
+CAUSE_TABLE = END_CAUSES.index("vehicle_table_contact")
+CAUSE_ROOM = END_CAUSES.index("vehicle_room_contact")
+CAUSE_TIME_LIMIT = END_CAUSES.index("time_limit")
+STATE_DIM = 16  # the observation vector (docs/spec.md section 5)
 # columns of the counters ndarray
-EPISODE_STEP, CONTACT_STEPS, OFF_TABLE_STEPS = 0, 1, 2
+COUNTERS = ("episode_step", "contact_steps", "off_table_steps")
+EPISODE_STEP, CONTACT_STEPS, OFF_TABLE_STEPS = range(len(COUNTERS))
+# first columns of the packed body state's fields
+POS, QUAT, VEL, OMEGA = (STATE_FIELDS[name][0] for name in ("pos", "quat", "vel", "omega"))
 
 
 @dataclass(frozen=True)
@@ -62,18 +86,27 @@ def f_minus(d, gain, threshold):
 
 
 @ti.func
-def _body(state: ti.template(), i_b, k):
-    """(pos, quat, vel, omega) of body k of env i_b in the exported state."""
-    pos = vec3(state[i_b, k, 0], state[i_b, k, 1], state[i_b, k, 2])
-    quat = ti.Vector([state[i_b, k, 3], state[i_b, k, 4], state[i_b, k, 5], state[i_b, k, 6]])
-    vel = vec3(state[i_b, k, 7], state[i_b, k, 8], state[i_b, k, 9])
-    omega = vec3(state[i_b, k, 10], state[i_b, k, 11], state[i_b, k, 12])
-    return pos, quat, vel, omega
+def _column3(state: ti.template(), i_b, k, first):
+    return vec3(state[i_b, k, first], state[i_b, k, first + 1], state[i_b, k, first + 2])
 
 
 @ti.func
-def _position(state: ti.template(), i_b, k):
-    return vec3(state[i_b, k, 0], state[i_b, k, 1], state[i_b, k, 2])
+def _body(state: ti.template(), i_b, k):
+    """(pos, quat, vel, omega) of body k of env i_b in the exported state."""
+    quat = ti.Vector(
+        [
+            state[i_b, k, QUAT],
+            state[i_b, k, QUAT + 1],
+            state[i_b, k, QUAT + 2],
+            state[i_b, k, QUAT + 3],
+        ]
+    )
+    return (
+        _column3(state, i_b, k, POS),
+        quat,
+        _column3(state, i_b, k, VEL),
+        _column3(state, i_b, k, OMEGA),
+    )
 
 
 @ti.func
@@ -92,8 +125,8 @@ def _against_goal(
     """What both kernels start from for env i_b: the vehicle's (pos, vel, omega) and rotation,
     the manipulator point p_m and the object's position (W), the object's xy in float32, the
     goal's xy, d_og^xy and its decrease since the previous step (prev_xy)."""
-    pos_v, quat_v, vel_v, omega_v = _body(state, i_b, 0)
-    pos_o = _position(state, i_b, 1)
+    pos_v, quat_v, vel_v, omega_v = _body(state, i_b, VEHICLE)
+    pos_o = _column3(state, i_b, OBJECT, POS)
     rot = quat_to_mat(quat_v)
     p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
     ox = ti.cast(pos_o[0], ti.f32)
@@ -121,7 +154,7 @@ def rewards_and_endings(
 ):
     """One env step's task logic after the physics: the reward terms [N, 4] (0 where not live),
     the object's xy [N, 2], goal_done [N] (live and within the completion radius of the goal
-    before switching), the end cause [N] (index into task.END_CAUSES, 0 while running) and the
+    before switching), the end cause [N] (index into END_CAUSES, 0 while running) and the
     counters [N, 3] (episode step, vehicle contact steps, cube-off-table steps) updated in place."""
     for i_b in range(state.shape[0]):
         pos_v, _vel, _omega, rot, p_m, pos_o, ox, oy, _gx, _gy, d_og, delta = _against_goal(
@@ -164,7 +197,7 @@ def rewards_and_endings(
         centre = ti.Vector(p.table_centre)
         far = (ti.cast(pos_v, ti.f32) - ti.cast(centre, ti.f32)).norm() > p.max_distance
         contact_up = counters[i_b, CONTACT_STEPS] >= p.contact_limit
-        ending = 0  # the first that holds, in the order of task.END_CAUSES
+        ending = 0  # the first that holds, in the order of END_CAUSES
         if non_finite[i_b] != 0:
             ending = CAUSE_NON_FINITE
         elif far:

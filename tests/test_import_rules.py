@@ -154,3 +154,14 @@ def test_privileged_keys_stay_out_of_the_learners_view():
     privileged = [k for k in obs if k.startswith("priv/")]
     assert "priv/goal_xy" in privileged and "priv/object_pos" in privileged
     assert not [k for k in env.obs_space if k.startswith(("priv/", "log/"))]
+
+
+def test_the_tests_mirror_the_folders():
+    """A folder of tests per layer folder (the kernels and the command line included), and none
+    for a folder that does not exist."""
+    tests = ROOT / "tests"
+    test_folders = {p.name for p in tests.iterdir() if (p / "__init__.py").is_file()}
+    layers = set(MAY_IMPORT) - {GROUND} | {"cli"}
+    assert test_folders == layers, (
+        f"missing: {sorted(layers - test_folders)}, extra: {sorted(test_folders - layers)}"
+    )

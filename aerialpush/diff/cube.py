@@ -18,6 +18,7 @@ from aerialpush.diff.push import DEFAULT_SEGMENT, MODES, push_rollout_kernels, r
 from aerialpush.kernels.constants import STATE_WIDTH
 from aerialpush.kernels.diff import push as kp
 from aerialpush.sim.assets import SceneAssets
+from aerialpush.sim.body_views import BodyView
 from aerialpush.sim.runtime import torch_dtype
 
 
@@ -79,10 +80,11 @@ def rollout_cube(
     if object_mass.shape != (n,):
         raise ValueError(f"object_mass must be [{n}], got {list(object_mass.shape)}")
     parked = torch.zeros(n, STATE_WIDTH, dtype=dtype)  # the vehicle: not simulated, no contact
-    parked[:, 3] = 1.0
+    BodyView.of(parked).quat[:, 0] = 1.0
     steps = object_force.shape[0]
     states, _ = run_rollout(
         kernels, parked, torch.zeros(n, 4, dtype=dtype), initial_state, torch.zeros(steps, n, 4),
         friction, object_mass, object_force, MODES["velocity"], "raise", dtype,
     )  # fmt: skip
-    return states[..., kp.OBJECT_STATE :]
+    first, end = kp.STATE_COLUMNS["object"]
+    return states[..., first:end]

@@ -18,6 +18,7 @@ from aerialpush.diff.segments import SegmentedRollout
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.diff import push as kp
 from aerialpush.sim.assets import SceneAssets, load_assets, world_params
+from aerialpush.sim.body_views import with_unit_quaternion
 from aerialpush.sim.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
@@ -61,11 +62,6 @@ def push_rollout_kernels(
             num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing), serial
         )
     return _kernels[key]
-
-
-def _unit_quaternion(state: torch.Tensor) -> torch.Tensor:
-    quat = state[:, 3:7] / state[:, 3:7].norm(dim=1, keepdim=True)
-    return torch.cat([state[:, :3], quat, state[:, 7:]], 1)
 
 
 def _check(name: str, x: torch.Tensor, shape: tuple[int, ...]) -> None:
@@ -168,9 +164,7 @@ def rollout_push(
         object_force, MODES[mode], on_unsupported, dtype,
     )  # fmt: skip
     return PushTrajectory(
-        vehicle=states[..., kp.VEHICLE_STATE : kp.THRUST],
-        rotor_thrust=states[..., kp.THRUST : kp.OBJECT_STATE],
-        object=states[..., kp.OBJECT_STATE :],
+        **{name: states[..., first:end] for name, (first, end) in kp.STATE_COLUMNS.items()},
         unsupported=counts,
     )
 
@@ -194,9 +188,9 @@ def run_rollout(
     n = vehicle_state.shape[0]
     state = torch.cat(
         [
-            _unit_quaternion(vehicle_state.to(dtype)),
+            with_unit_quaternion(vehicle_state.to(dtype)),
             rotor_thrust.to(dtype),
-            _unit_quaternion(object_state.to(dtype)),
+            with_unit_quaternion(object_state.to(dtype)),
         ],
         1,
     )

@@ -15,6 +15,7 @@ from aerialpush.diff.field_version import bump_version
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.diff.vehicle import VehicleRollout
 from aerialpush.sim.assets import SceneAssets, load_assets, world_params
+from aerialpush.sim.body_views import with_unit_quaternion
 from aerialpush.sim.runtime import init_taichi, torch_dtype
 
 MODES = {"action": kc.MODE_ACTION, "velocity": kc.MODE_VELOCITY, "thrust": kc.MODE_THRUST}
@@ -119,9 +120,7 @@ def rollout_vehicle(
     if command.dim() != 3 or command.shape[1:] != (n, 4) or command.shape[0] < 1:
         raise ValueError(f"command must be [S, {n}, 4], got {list(command.shape)}")
     kernels = vehicle_rollout_kernels(n, command.shape[0], sim, assets)
-    state = initial_state.to(dtype)
-    quat = state[:, 3:7] / state[:, 3:7].norm(dim=1, keepdim=True)
-    state = torch.cat([state[:, :3], quat, state[:, 7:]], 1)
+    state = with_unit_quaternion(initial_state.to(dtype))
     return _VehicleRolloutFunction.apply(
         state, rotor_thrust.to(dtype), command.to(dtype), MODES[mode], kernels
     )

@@ -21,8 +21,8 @@ from rich.progress import Progress
 from aerialpush.config import EnvConfig
 from aerialpush.evaluation.policies import Policy
 from aerialpush.evaluation.rollout import rollout
+from aerialpush.sim.rotation import quat_to_matrix
 from aerialpush.task.env import PushEnv
-from aerialpush.task.push import quat_to_matrix
 
 PURPLE = (200, 40, 160)  # BGR
 BLUE = (230, 120, 20)

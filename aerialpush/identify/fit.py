@@ -15,6 +15,7 @@ from aerialpush.diff.push import rollout_push
 from aerialpush.identify.observation import ObservationError, PushObservation
 from aerialpush.identify.profile import PushProfile
 from aerialpush.sim.assets import SceneAssets, load_assets, world_params
+from aerialpush.sim.body_views import STATE_WIDTH, BodyView
 
 
 @dataclass(frozen=True)
@@ -137,12 +138,12 @@ class PushModel:
         start_xy = torch.cat([start_xy, start_xy[pad]])
         start_yaw = torch.cat([start_yaw, start_yaw[pad]])
         g = BATCH
-        cube = torch.zeros(g, 13, dtype=torch.float64)
-        half = self.params.object_half[2]
-        cube[:, 2] = self.assets.table_top_z + half
-        cube[:, 3] = torch.cos(start_yaw / 2)
-        cube[:, 6] = torch.sin(start_yaw / 2)
-        cube = torch.cat([start_xy, cube[:, 2:]], 1)
+        cube = torch.zeros(g, STATE_WIDTH, dtype=torch.float64)
+        body = BodyView.of(cube)
+        body.pos[:, :2] = start_xy
+        body.pos[:, 2] = self.assets.table_top_z + self.params.object_half[2]
+        body.quat[:, 0] = torch.cos(start_yaw / 2)  # yaw about z
+        body.quat[:, 3] = torch.sin(start_yaw / 2)
         vehicle = self.config.profile.vehicle_start(
             self.params, start_xy, self.assets.vehicle_start[2]
         )
@@ -152,9 +153,9 @@ class PushModel:
             vehicle, thrust.double(), cube, command, friction, mass, sim=self.config.sim,
             assets=self.assets, on_unsupported="report",
         )  # fmt: skip
-        traj = rollout.object
+        traj = BodyView.of(rollout.object)
         lo, w = self.lower, self.weight[None, :, None]
-        pose = torch.cat([traj[..., :2], _yaw(traj[..., 3:7])[..., None]], -1).transpose(0, 1)
+        pose = torch.cat([traj.pos[..., :2], _yaw(traj.quat)[..., None]], -1).transpose(0, 1)
         pose = (1 - w) * pose[:, lo] + w * pose[:, lo + 1]
         return pose[:used], (rollout.unsupported > 0)[:used]
 

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import torch
 
+from aerialpush.sim.body_views import STATE_WIDTH, BodyView
+
 
 @dataclass(frozen=True)
 class PushProfile:
@@ -59,9 +61,10 @@ class PushProfile:
         """[N, 13] the vehicle's state at t = 0 behind cubes at [N, 2] cube_xy (m, W); params:
         the world's parameters (`Simulator.params`: arm_end, arm_radius, object_half)."""
         tip = params.arm_end[0] + params.arm_radius
-        state = torch.zeros(cube_xy.shape[0], 13, dtype=cube_xy.dtype)
-        state[:, 0] = cube_xy[:, 0] - params.object_half[0] - tip - self.gap
-        state[:, 1] = cube_xy[:, 1]
-        state[:, 2] = start_z + self.lift
-        state[:, 3] = 1.0
+        state = torch.zeros(cube_xy.shape[0], STATE_WIDTH, dtype=cube_xy.dtype)
+        vehicle = BodyView.of(state)
+        vehicle.pos[:, 0] = cube_xy[:, 0] - params.object_half[0] - tip - self.gap
+        vehicle.pos[:, 1] = cube_xy[:, 1]
+        vehicle.pos[:, 2] = start_z + self.lift
+        vehicle.quat[:, 0] = 1.0
         return state

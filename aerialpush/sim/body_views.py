@@ -43,6 +43,17 @@ class BodyView:
     def clone(self) -> BodyView:
         return BodyView(*(getattr(self, f.name).clone() for f in fields(self)))
 
+    def packed(self) -> torch.Tensor:
+        """A new [..., 13] packed state of these fields (in the layout `of` reads)."""
+        return torch.cat([getattr(self, name) for name in BODY_FIELDS], -1)
+
+
+def with_unit_quaternion(state: torch.Tensor) -> torch.Tensor:
+    """A new [..., 13] body state whose quaternion is `state`'s normalised (differentiably)."""
+    body = BodyView.of(state)
+    quat = body.quat / body.quat.norm(dim=-1, keepdim=True)
+    return BodyView(body.pos, quat, body.vel, body.omega).packed()
+
 
 @dataclass(frozen=True)
 class BodyViews:

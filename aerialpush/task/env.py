@@ -19,9 +19,9 @@ import torch
 from aerialpush.config import EnvConfig, env_ids, friction_values
 from aerialpush.random_streams import RandomStreams, stream_keys
 from aerialpush.sim.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyViews
-from aerialpush.sim.simulator import Simulator, Touch
-from aerialpush.task import push as task
-from aerialpush.task.logic import TaskKernels, task_params
+from aerialpush.sim.simulator import Simulator
+from aerialpush.task.goals import GoalSampler
+from aerialpush.task.logic import END_CAUSES, REWARD_TERMS, STATE_DIM, TaskKernels, task_params
 
 PRIVILEGED_PREFIX = "priv/"
 
@@ -42,7 +42,7 @@ class PushEnv:
     float32 in [0, 1] when enabled, `reward` [N] float32, `is_first`, `is_last`, `is_terminal` [N]
     bool, and `log/...` [N] float32 entries: `log/goals_completed` (this episode so far), one
     `log/reward_<term>` per reward term, `log/friction`, `log/episode_step`, and `log/end_cause`:
-    on the step that ends an episode the index of its cause in `task.END_CAUSES` (0 otherwise).
+    on the step that ends an episode the index of its cause in `END_CAUSES` (0 otherwise).
 
     Privileged entries `priv/<body>_<field>` (vehicle and object pos [N, 3] m, quat [N, 4],
     vel [N, 3] m/s, omega [N, 3] rad/s, in W) and `priv/goal_xy` [N, 2] m are the true state for
@@ -60,17 +60,13 @@ class PushEnv:
         self.device = self.sim.device
         self.sim.set_friction(torch.tensor(friction_values(cfg), dtype=self.sim.dtype))
         assets = self.sim.assets
-        self._m_origin = torch.tensor(
-            assets.manipulator_origin, device=self.device, dtype=self.sim.dtype
-        )
-        self._goals = task.GoalSampler(
+        self._goals = GoalSampler(
             cfg,
             assets.table_top_size,
             assets.object_start[2],
             self.device,
             self.random_streams("goals", device="cpu"),
         )
-        self._table_centre = torch.tensor([0.0, 0.0, assets.table_top_z], device=self.device)
         self._start_streams = self.random_streams("start", device="cpu")
         n, dev = cfg.num_envs, self.device
         self.goal_xy = torch.zeros(n, 2, device=dev)
@@ -80,13 +76,11 @@ class PushEnv:
         # one int32 buffer (the task kernel updates it in place), named by views
         self._counters = torch.zeros(n, 3, dtype=torch.int32, device=dev)
         self.episode_step, self.contact_steps, self.off_table_steps = self._counters.unbind(1)
-        self._task_kernels = None
-        if cfg.task_logic == "kernel":
-            params = task_params(cfg, assets.manipulator_origin, assets.table_top_z)
-            self._task_kernels = TaskKernels(n, params, dev)
+        # the task's per-step logic: the kernels of kernels/task_logic.py (the one implementation;
+        # tests swap in their torch reference, which has the same two methods)
+        params = task_params(cfg, assets.manipulator_origin, assets.table_top_z)
+        self.task_logic = TaskKernels(n, params, dev)
         self._needs_reset = torch.ones(n, dtype=torch.bool, device=dev)
-        self._contact_limit = round(cfg.contact_timeout / cfg.control_dt)
-        self._off_table_limit = round(cfg.object_off_table_timeout / cfg.control_dt)
         self._depth_buf = (
             torch.zeros(n, 1, cfg.depth_size, cfg.depth_size, device=dev, dtype=self.sim.dtype)
             if cfg.depth
@@ -98,7 +92,7 @@ class PushEnv:
     def obs_space(self) -> dict[str, tuple[tuple[int, ...], torch.dtype]]:
         """Name -> (per-env shape, dtype) of the model inputs and flags."""
         space = {
-            "state": ((task.STATE_DIM,), torch.float32),
+            "state": ((STATE_DIM,), torch.float32),
             "reward": ((), torch.float32),
             "is_first": ((), torch.bool),
             "is_last": ((), torch.bool),
@@ -143,7 +137,7 @@ class PushEnv:
         self._reset_envs(mask)
         self._needs_reset &= ~mask
         zeros = torch.zeros(self.num_envs, device=self.device)
-        terms = {name: zeros for name in task.REWARD_TERMS}
+        terms = {name: zeros for name in REWARD_TERMS}
         flags = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         return self._observe(zeros, terms, mask, flags, flags, zeros)
 
@@ -156,17 +150,12 @@ class PushEnv:
         touch = self.sim.state_touch()
         self._reset_envs(resetting)
         live = ~resetting
-        if self._task_kernels is not None:
-            terms, obj_xy, done_goal, cause = self._task_kernels.rewards_and_endings(
-                self.sim.raw_state(), touch, self.goal_xy, self.prev_object_xy, live,
-                self._counters,
-            )  # fmt: skip
-            terms = terms.clone()  # the kernels' buffer is rewritten at the next step
-            reward = terms.sum(-1)
-            terms = dict(zip(task.REWARD_TERMS, terms.unbind(-1), strict=True))
-        else:
-            terms, obj_xy, done_goal, cause = self._task_step_torch(touch, live)
-            reward = sum(terms.values())
+        terms, obj_xy, done_goal, cause = self.task_logic.rewards_and_endings(
+            self.sim.raw_state(), touch, self.goal_xy, self.prev_object_xy, live, self._counters
+        )
+        terms = terms.clone()  # the kernels' buffer is rewritten at the next step
+        reward = terms.sum(-1)
+        terms = dict(zip(REWARD_TERMS, terms.unbind(-1), strict=True))
 
         # completions switch the goal; the observation then refers to the new goal
         if done_goal.any():
@@ -175,36 +164,13 @@ class PushEnv:
             self.goal_xy[done_goal] = new.to(self.goal_xy.dtype)
 
         last = cause > 0
-        terminal = last & (cause != task.END_CAUSES.index("time_limit"))
+        terminal = last & (cause != END_CAUSES.index("time_limit"))
         self._needs_reset = last
         obs = self._observe(reward, terms, resetting, last, terminal, cause)
         self.prev_object_xy = obj_xy.clone()
         return obs
 
-    def _task_step_torch(self, touch: torch.Tensor, live: torch.Tensor) -> tuple:
-        """The reference task logic in torch (aerialpush/task/push.py): (reward terms, object xy
-        [N, 2], goal done [N] bool, end cause [N] int64 with the time limit); updates the
-        counters. What the task kernels compute in one launch (`TaskKernels`)."""
-        kin = self._kinematics()
-        obj_xy = kin.p_o[:, :2].float()
-        d_og = task.goal_distance(obj_xy, self.goal_xy)
-        delta = task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
-        terms = task.reward_terms(
-            kin, delta, d_og, self.config.reward, self.config.completion_radius
-        )
-        terms = {k: torch.where(live, v.float(), 0.0) for k, v in terms.items()}
-        done_goal = live & (d_og < self.config.completion_radius)
-        self.episode_step += live.int()
-        cause = self._termination_cause(kin, touch)
-        cause = torch.where(live, cause, 0)
-        time_up = live & (self.episode_step >= self.config.episode_steps)
-        cause = torch.where(time_up & (cause == 0), task.END_CAUSES.index("time_limit"), cause)
-        return terms, obj_xy, done_goal, cause
-
     # ------------------------------------------------------------------ internals
-    def _kinematics(self) -> task.Kinematics:
-        return task.kinematics(self.sim.bodies(), self._m_origin)
-
     def _reset_envs(self, mask: torch.Tensor) -> None:
         if not mask.any():
             return
@@ -240,45 +206,11 @@ class PushEnv:
         quat[mask, 0], quat[mask, 3] = torch.cos(0.5 * yaw), torch.sin(0.5 * yaw)
         self.sim.set_state(mask, vehicle_pos=pos, vehicle_quat=quat)
 
-    def _termination_cause(self, kin: task.Kinematics, touch: torch.Tensor) -> torch.Tensor:
-        """[N] int64: the index in task.END_CAUSES of the termination that holds, 0 if none
-        (updates the contact and off-table counters)."""
-        cfg = self.config
-        room = touch[:, Touch.VEHICLE_ROOM].bool()
-        table = touch[:, Touch.VEHICLE_TABLE].bool() & (not cfg.eval_mode)
-        self.contact_steps.copy_(torch.where(room | table, self.contact_steps + 1, 0))
-        on_table = touch[:, Touch.OBJECT_TABLE].bool()
-        self.off_table_steps.copy_(torch.where(on_table, 0, self.off_table_steps + 1))
-        far = (kin.vehicle_pos.float() - self._table_centre).norm(dim=-1) > cfg.max_distance
-        broken = ~torch.isfinite(self.sim.raw_state()).flatten(1).all(-1)
-        contact_up = self.contact_steps >= self._contact_limit
-        causes = (  # in the order of task.END_CAUSES: the first that holds is reported
-            ("non_finite", broken),
-            ("too_far", far),
-            ("object_off_table", self.off_table_steps >= self._off_table_limit),
-            ("vehicle_table_contact", contact_up & table),
-            ("vehicle_room_contact", contact_up & ~table),
-        )
-        cause = torch.zeros(self.num_envs, dtype=torch.int64, device=self.device)
-        for name, holds in reversed(causes):
-            cause = torch.where(holds, task.END_CAUSES.index(name), cause)
-        return cause
-
     def _state_vector(self, first: torch.Tensor) -> torch.Tensor:
         """[N, 16] float32, a new tensor: the observation against the current goals."""
-        if self._task_kernels is not None:
-            return self._task_kernels.observation(
-                self.sim.raw_state(), self.goal_xy, self._goals.goal_z, self.prev_object_xy, first
-            )
-        kin = self._kinematics()
-        obj_xy = kin.p_o[:, :2].float()
-        d_og = task.goal_distance(obj_xy, self.goal_xy)
-        delta = torch.where(
-            first, 0.0, task.goal_distance(self.prev_object_xy, self.goal_xy) - d_og
+        return self.task_logic.observation(
+            self.sim.raw_state(), self.goal_xy, self._goals.goal_z, self.prev_object_xy, first
         )
-        goal = self._goals.with_height(self.goal_xy).to(kin.p_m.dtype)
-        state = task.observation(kin, goal, d_og.to(kin.p_m.dtype), delta.to(kin.p_m.dtype))
-        return state.float()
 
     def _observe(self, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
         obs = {

@@ -1,9 +1,10 @@
 """`TaskKernels`: the push task's per-step logic (reward terms, goal completion, terminations, the
-observation vector) run by the kernels of kernels/task_logic.py on a simulator's exported state.
+observation vector) run by the kernels of kernels/task_logic.py on a simulator's exported state,
+and the task's names (`REWARD_TERMS`, `END_CAUSES`, `STATE_DIM`), defined once there.
 
-PushEnv uses it when `EnvConfig.task_logic == "kernel"` (the default); the torch functions of
-aerialpush/task/push.py stay the reference (`task_logic="torch"`), and tests/task/test_logic.py
-checks that the two agree. Goal draws stay in torch: they come from per-env random streams.
+tests/task/test_logic.py checks the kernels against a torch reference
+(tests/task/reference_task.py) over rollouts. Goal draws stay in torch (aerialpush/task/goals.py):
+they come from per-env random streams.
 """
 
 from __future__ import annotations
@@ -12,9 +13,15 @@ import torch
 
 from aerialpush.config import EnvConfig
 from aerialpush.kernels import task_logic
-from aerialpush.kernels.task_logic import TaskParams
+from aerialpush.kernels.task_logic import (
+    COUNTERS,
+    END_CAUSES,
+    REWARD_TERMS,
+    STATE_DIM,
+    TaskParams,
+)
 
-COUNTER_COLUMNS = ("episode_step", "contact_steps", "off_table_steps")
+__all__ = ["COUNTERS", "END_CAUSES", "REWARD_TERMS", "STATE_DIM", "TaskKernels", "task_params"]
 
 
 def task_params(config: EnvConfig, manipulator_origin, table_top_z: float) -> TaskParams:
@@ -63,9 +70,9 @@ class TaskKernels:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """After an advance: state [N, 2, 13] (Simulator.raw_state()), touch [N, 5] int32, goal_xy
         and prev_object_xy [N, 2] float32, live [N] bool (not resetting this step), counters
-        [N, 3] int32 (COUNTER_COLUMNS, updated in place). Returns the reward terms [N, 4]
+        [N, 3] int32 (COUNTERS, updated in place). Returns the reward terms [N, 4]
         float32 (0 where not live), the object's xy [N, 2] float32, goal_done [N] bool and the
-        end cause [N] int64 (index into task.END_CAUSES, time limit included). The returned
+        end cause [N] int64 (index into END_CAUSES, time limit included). The returned
         tensors are this object's buffers: read them before the next call."""
         non_finite = (~torch.isfinite(state).flatten(1).all(-1)).to(torch.int32)
         task_logic.rewards_and_endings(
@@ -94,7 +101,7 @@ class TaskKernels:
     ) -> torch.Tensor:
         """The state vector [N, 16] float32 (a new tensor) against the goals (goal_xy [N, 2], at
         height goal_z m); delta d_og is 0 where first [N] bool."""
-        out = torch.empty(self.num_envs, task_logic.STATE_DIM, device=self.device)
+        out = torch.empty(self.num_envs, STATE_DIM, device=self.device)
         task_logic.observation(
             state, goal_xy, float(goal_z), prev_object_xy, first.to(torch.int32), out, self.params
         )

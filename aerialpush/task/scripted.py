@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import torch
 
 from aerialpush.sim.body_views import BodyViews
-from aerialpush.task.push import quat_to_matrix
+from aerialpush.sim.rotation import quat_to_matrix
 
 APPROACH, DESCEND, PUSH, BACKOFF = 0, 1, 2, 3
 PHASES = ("approach", "descend", "push", "backoff")

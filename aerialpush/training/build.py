@@ -22,7 +22,7 @@ from aerialpush.ppo.learner import PPO
 from aerialpush.runs.checkpoint import LATEST, load_checkpoint, save_checkpoint, space_to_json
 from aerialpush.runs.train_config import TrainConfig
 from aerialpush.task.env import PushEnv
-from aerialpush.training.loop import Counters, Trainer
+from aerialpush.training.loop import Counters, Trainer, TrainingLoop
 from aerialpush.training.ppo_loop import PPOTrainer
 
 REPLAY = "replay.pt"
@@ -43,12 +43,12 @@ class TrainingRun:
     config: TrainConfig
     env: PushEnv
     agent: Dreamer | PPO
-    trainer: Trainer | PPOTrainer
+    trainer: TrainingLoop  # Trainer (DreamerV3) or PPOTrainer
     generator: torch.Generator  # replay sampling and the prefill's random actions
 
     @property
     def replay(self) -> SequenceReplay | None:
-        return getattr(self.trainer, "replay", None)
+        return self.trainer.replay
 
     @property
     def counters(self) -> Counters:

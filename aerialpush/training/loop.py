@@ -1,10 +1,10 @@
-"""The training loop: collect experience from a batched env into replay, and every `train_every`
-env steps update the agent on replayed sequences. It works on any env with PushEnv's contract
-(`reset()`, `step(action)`, `obs_space`, flags, NEXT_STEP autoreset) and any agent with Dreamer's
-(`act`, `train_step`).
-
-Read top to bottom: `Trainer.collect` is one env step for every env, `Trainer.run` alternates
-collection and updates until a step count, a wall-clock deadline or a stop request.
+"""The training loops. `TrainingLoop` is the skeleton both learners share: it owns the env's
+current observation, the counters, the episode statistics and the update metrics, and `run`
+repeats `step()` (one env step for every env, and whatever updates it pays for) until a step
+count, a wall-clock deadline or a stop request. `Trainer` is DreamerV3's: it collects experience
+into replay and every `train_every` env steps updates the agent on replayed sequences (PPO's is
+ppo_loop.py). They work on any env with PushEnv's contract (`reset()`, `step(action)`,
+`obs_space`, flags, NEXT_STEP autoreset).
 """
 
 from __future__ import annotations
@@ -91,8 +91,62 @@ def _to_cpu(obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: v.cpu() for k, v in obs.items()}
 
 
-class Trainer:
-    """Owns the env's current observation, the replay and the counters.
+class TrainingLoop:
+    """What every learner's loop has: `env`, `agent`, the current observation `obs` (on the
+    CPU), `counters`, `stats` (finished episodes), the update metrics since `pop_metrics`, and
+    `replay` (None for a learner without one). Subclasses define `step`."""
+
+    replay: SequenceReplay | None = None
+
+    def __init__(self, env, agent):
+        self.env, self.agent = env, agent
+        self.counters = Counters()
+        self.stats = EpisodeStats(env.num_envs)
+        self.obs = _to_cpu(env.reset())
+        self._metric_means = MetricMeans()  # since the last pop_metrics
+
+    def step(self) -> None:
+        """One env step for every env, with the learner's actions, and the updates it pays for."""
+        raise NotImplementedError
+
+    def _advance(self, action: torch.Tensor) -> None:
+        """Step the env with `action` [N, A]; count the steps and record finished episodes."""
+        self.obs = _to_cpu(self.env.step(action))
+        self.stats.record(self.obs)
+        self.counters.env_steps += self.env.num_envs
+        self.counters.episodes += int(self.obs["is_last"].sum())
+
+    def _count_update(self, metrics: dict[str, float]) -> None:
+        self._metric_means.add(metrics)
+        self.counters.updates += 1
+
+    def pop_metrics(self) -> dict[str, float]:
+        """Each update metric averaged over the updates since the last call (a metric that only
+        some updates report, such as the reward head at completion steps, over those)."""
+        return self._metric_means.pop()
+
+    def run(
+        self,
+        total_steps: int,
+        deadline: float = math.inf,
+        on_tick: Callable[[TrainingLoop], None] | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
+    ) -> None:
+        """`step()` until `total_steps` env steps, the monotonic-clock `deadline`, or
+        `should_stop()`; `on_tick(self)` after each."""
+        while self.counters.env_steps < total_steps and not should_stop():
+            if time.monotonic() >= deadline:
+                break
+            start = time.monotonic()
+            self.step()
+            self.counters.seconds += time.monotonic() - start
+            if on_tick is not None:
+                on_tick(self)
+
+
+class Trainer(TrainingLoop):
+    """DreamerV3's loop, for any agent with Dreamer's surface (`act`, `train_step`,
+    `action_dim`): collect into replay, update once per `train_every` env steps.
 
     replay_keys: the observation entries stored (the agent's inputs and the flags); each replay
     step is (o_t, a_{t-1}) with a zero action on `is_first` steps.
@@ -108,16 +162,13 @@ class Trainer:
         train_every: int,
         generator: torch.Generator | None = None,
     ):
-        self.env, self.agent, self.replay = env, agent, replay
+        super().__init__(env, agent)
+        self.replay = replay
         self.batch, self.seq_len, self.train_every = batch, seq_len, train_every
         self.generator = generator
-        self.counters = Counters()
-        self.stats = EpisodeStats(env.num_envs)
-        self.obs = _to_cpu(env.reset())
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
         self.last_metrics: dict[str, float] = {}
-        self._metric_means = MetricMeans()  # since the last pop_metrics
 
     def collect(self, source: ActionSource | None = None) -> None:
         """Store the current observation, act (with the agent unless `source` is given), step."""
@@ -128,12 +179,9 @@ class Trainer:
             }
         )
         action = self.agent.act(self.obs) if source is None else source(self.obs)
-        self.obs = _to_cpu(self.env.step(action))
+        self._advance(action)
         # the action that led to each new observation (zero where the env was reset)
         self.prev_action = torch.where(self.obs["is_first"][:, None].bool(), 0.0, action.cpu())
-        self.stats.record(self.obs)
-        self.counters.env_steps += self.env.num_envs
-        self.counters.episodes += int(self.obs["is_last"].sum())
 
     def prefill(self, steps: int, source: ActionSource) -> None:
         """Collect `steps` env steps (summed over envs) with another policy, no updates; then
@@ -147,34 +195,15 @@ class Trainer:
     def update(self) -> dict[str, float]:
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)
         self.last_metrics = self.agent.train_step(batch)
-        self._metric_means.add(self.last_metrics)
-        self.counters.updates += 1
+        self._count_update(self.last_metrics)
         return self.last_metrics
 
-    def pop_metrics(self) -> dict[str, float]:
-        """Each update metric averaged over the updates since the last call (a metric that only
-        some batches report, such as the reward head at completion steps, over those)."""
-        return self._metric_means.pop()
-
-    def run(
-        self,
-        total_steps: int,
-        deadline: float = math.inf,
-        on_tick: Callable[[Trainer], None] | None = None,
-        should_stop: Callable[[], bool] = lambda: False,
-    ) -> None:
-        """Collect with the agent and update once per `train_every` env steps until
-        `total_steps` env steps, the monotonic-clock `deadline`, or `should_stop()`."""
-        while self.counters.env_steps < total_steps and not should_stop():
-            if time.monotonic() >= deadline:
-                break
-            start = time.monotonic()
-            self.collect()
-            self.update_credit += self.env.num_envs / self.train_every
-            if self.replay.count >= self.seq_len:
-                while self.update_credit >= 1.0:
-                    self.update()
-                    self.update_credit -= 1.0
-            self.counters.seconds += time.monotonic() - start
-            if on_tick is not None:
-                on_tick(self)
+    def step(self) -> None:
+        """Collect with the agent; update once per `train_every` env steps (summed over envs)
+        once replay holds a sequence."""
+        self.collect()
+        self.update_credit += self.env.num_envs / self.train_every
+        if self.replay.count >= self.seq_len:
+            while self.update_credit >= 1.0:
+                self.update()
+                self.update_credit -= 1.0

@@ -30,9 +30,9 @@ from aerialpush.runs.checkpoint import LATEST, load_checkpoint
 from aerialpush.runs.run_log import RunLog
 from aerialpush.runs.train_config import TrainConfig
 from aerialpush.task.env import PushEnv
-from aerialpush.task.push import END_CAUSES
+from aerialpush.task.logic import END_CAUSES
 from aerialpush.training.build import TrainingRun, build_run
-from aerialpush.training.loop import Trainer
+from aerialpush.training.loop import TrainingLoop
 from aerialpush.training.schedule import Clock, Every
 
 
@@ -141,7 +141,7 @@ class Monitor:
         self.last_eval: dict[str, float] = {}
         self.evaluated_at: int | None = None
 
-    def __call__(self, trainer: Trainer) -> None:
+    def __call__(self, trainer: TrainingLoop) -> None:
         counters = trainer.counters
         self.episodes.extend(trainer.stats.pop())
         self.progress.update(self.bar, completed=counters.env_steps)
@@ -152,7 +152,7 @@ class Monitor:
         if self.should_save():
             self.run.save(self.logdir / LATEST)
 
-    def write_metrics(self, trainer: Trainer) -> None:
+    def write_metrics(self, trainer: TrainingLoop) -> None:
         now, counters = time.monotonic(), trainer.counters
         rate = (counters.updates - self.updates_at_log) / max(now - self.time_at_log, 1e-9)
         metrics = {**trainer.pop_metrics(), **_episode_metrics(self.episodes, "train")}

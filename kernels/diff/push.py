@@ -23,8 +23,8 @@ table, the floor and walls) and the object-table kinds outside `topology` are co
 in `unsupported` when the forward narrow phase gives them a point.
 
 Packed layouts (per env, float of the process's precision, W frame, SI units):
-    state [STATE_SIZE]: vehicle (pos 3, quat 4, vel 3, omega 3), rotor thrusts 4 (N), object
-        (pos 3, quat 4, vel 3, omega 3);
+    state [STATE_SIZE] (`STATE_COLUMNS`): vehicle (pos 3, quat 4, vel 3, omega 3, as
+        `STATE_FIELDS`), rotor thrusts 4 (N), object (as the vehicle);
     inputs [INPUT_SIZE] per substep: vehicle command 4 (per `mode`, as `World.advance`), external
         force on the object 3 (N, at its centre);
     params [PARAM_SIZE]: object-table friction mu, object mass (kg; the inertia scales with it).
@@ -34,7 +34,7 @@ import math
 
 from .. import collide, dynamics, scene
 from ..backend import ti
-from ..constants import NUM_PLANES
+from ..constants import NUM_PLANES, STATE_FIELDS, STATE_WIDTH
 from ..geometry import (
     dot3,
     inv_inertia_world,
@@ -50,12 +50,24 @@ from ..geometry import (
 from ..params import WorldParams
 from . import solver, topology
 
-STATE_SIZE = 30
+# the packed state's parts in column order: the vehicle's body state (STATE_FIELDS), its rotor
+# thrusts, the object's body state; name -> (first, end) column
+SEGMENT_PARTS = (("vehicle", STATE_WIDTH), ("rotor_thrust", 4), ("object", STATE_WIDTH))
+
+
+def _columns(parts: tuple[tuple[str, int], ...]) -> dict[str, tuple[int, int]]:
+    columns, first = {}, 0
+    for name, width in parts:
+        columns[name] = (first, first + width)
+        first += width
+    return columns
+
+
+STATE_COLUMNS = _columns(SEGMENT_PARTS)
+STATE_SIZE = STATE_COLUMNS["object"][1]
+VEHICLE_STATE, THRUST, OBJECT_STATE = (STATE_COLUMNS[name][0] for name, _ in SEGMENT_PARTS)
 INPUT_SIZE = 7
 PARAM_SIZE = 2
-VEHICLE_STATE = 0  # columns 0..12
-THRUST = 13  # columns 13..16
-OBJECT_STATE = 17  # columns 17..29
 ARM_POINTS = 2
 SAFE_NORM_SQ = topology.SAFE_NORM_SQ
 LAM_TABLE = topology.MAX_POINTS + 3  # impulses: normal per point, tangent 2, twist 1
@@ -150,15 +162,18 @@ class PushRollout:
 
     # ------------------------------------------------------------------ in and out
     def _layout(self):
-        """The packed state's parts: (field, first column), in column order."""
-        parts = (self.v_pos, self.v_quat, self.v_vel, self.v_omega, self.thrust)
-        parts += (self.o_pos, self.o_quat, self.o_vel, self.o_omega)
-        columns, first = [], 0
-        for f in parts:
-            columns.append((f, first))
-            first += f.n
-        assert first == STATE_SIZE
-        return tuple(columns)
+        """The packed state's fields: (field, first column), in column order (STATE_COLUMNS,
+        each body's fields at their STATE_FIELDS columns)."""
+        columns = []
+        for prefix, body in (("v_", "vehicle"), ("o_", "object")):
+            start = STATE_COLUMNS[body][0]
+            for name, (first, end) in STATE_FIELDS.items():
+                field = getattr(self, prefix + name)
+                assert field.n == end - first
+                columns.append((field, start + first))
+        assert self.thrust.n == STATE_COLUMNS["rotor_thrust"][1] - THRUST
+        columns.append((self.thrust, THRUST))
+        return tuple(sorted(columns, key=lambda part: part[1]))
 
     @ti.kernel
     def load(

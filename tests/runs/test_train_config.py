@@ -71,3 +71,12 @@ def test_unknown_fields_in_a_saved_config_are_rejected():
     data["mystery"] = 1
     with pytest.raises(ValueError, match="mystery"):
         from_dict(TrainConfig, data)
+
+
+def test_a_config_saved_with_a_retired_field_loads_when_it_holds_the_value_left():
+    data = to_dict(preset("debug"))
+    data["env"]["task_logic"] = "kernel"  # saved before the torch task logic left the package
+    assert from_dict(TrainConfig, data) == preset("debug")
+    data["env"]["task_logic"] = "torch"
+    with pytest.raises(ValueError, match="task_logic = 'torch' is no longer supported"):
+        from_dict(TrainConfig, data)

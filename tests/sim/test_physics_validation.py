@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from aerialpush.task.push import quat_to_matrix
+from aerialpush.sim.rotation import quat_to_matrix
 
 MASS = 0.5  # kg, the object (assets/scene.toml)
 START_X = -0.25  # m

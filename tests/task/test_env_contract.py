@@ -7,7 +7,7 @@ import torch
 
 import aerialpush as ap
 from aerialpush.config import training_friction
-from aerialpush.task.push import END_CAUSES
+from aerialpush.task.logic import END_CAUSES
 
 N = 4
 HOVER = torch.tensor([-1.0, 0.0, 0.0, 0.0])  # zero planar speed, no climb, no yaw

@@ -1,5 +1,5 @@
-"""The task kernels (EnvConfig.task_logic="kernel", the default) against the torch reference
-(task_logic="torch"): over rollouts that complete goals and end episodes by time limit, table
+"""The task kernels (kernels/task_logic.py) against the torch reference
+(tests/task/reference_task.py): over rollouts that complete goals and end episodes by time limit, table
 contact, room contact and the cube falling off, every flag, counter and end cause is identical
 and every observation and reward agrees to float32 rounding."""
 
@@ -9,23 +9,25 @@ import pytest
 import torch
 
 import aerialpush as ap
-from aerialpush.task.push import END_CAUSES
+from aerialpush.task.logic import END_CAUSES
+from tests.task.reference_task import TorchTaskLogic
 
 ENVS, STEPS = 32, 300
 
 
-def _rollout(task: str, logic: str, eval_mode: bool = False) -> list[dict]:
+def _rollout(task: str, reference: bool, eval_mode: bool = False) -> list[dict]:
     config = ap.EnvConfig(
         num_envs=ENVS,
         depth=False,
         seed=3,
         task=task,
-        task_logic=logic,
         eval_mode=eval_mode,
         episode_seconds=8.0,  # time limits within the rollout
         completion_radius=0.2,  # m: completions (and goal switches) within it
     )
     env = ap.PushEnv(config)
+    if reference:
+        env.task_logic = TorchTaskLogic.of(env)
     generator = torch.Generator().manual_seed(0)
     bias = torch.zeros(ENVS, 4)
     bias[0:8, 2] = -0.8  # descend onto the table
@@ -41,7 +43,7 @@ def _rollout(task: str, logic: str, eval_mode: bool = False) -> list[dict]:
 # training mode on the alternating task, evaluation mode (table contact ends nothing) on random goals
 @pytest.mark.parametrize("task, eval_mode", [("alternating", False), ("random", True)])
 def test_task_kernels_agree_with_the_torch_reference(task, eval_mode):
-    reference, kernel = _rollout(task, "torch", eval_mode), _rollout(task, "kernel", eval_mode)
+    reference, kernel = _rollout(task, True, eval_mode), _rollout(task, False, eval_mode)
     exact = ["is_first", "is_last", "is_terminal", "log/end_cause", "log/goals_completed"]
     exact += ["log/episode_step", "priv/goal_xy"]
     for t, (a, b) in enumerate(zip(reference, kernel, strict=True)):
@@ -64,8 +66,3 @@ def test_task_kernels_agree_with_the_torch_reference(task, eval_mode):
     assert expected <= set(causes), causes
     assert ("vehicle_table_contact" in causes) == (not eval_mode), causes
     assert max(int(s["log/goals_completed"].max()) for s in reference) >= 1
-
-
-def test_an_unknown_task_logic_is_rejected():
-    with pytest.raises(ValueError, match="task_logic must be one of kernel, torch"):
-        ap.EnvConfig(task_logic="numpy")

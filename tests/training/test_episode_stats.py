@@ -2,7 +2,7 @@
 
 import torch
 
-from aerialpush.task.push import END_CAUSES
+from aerialpush.task.logic import END_CAUSES
 from aerialpush.training.loop import EpisodeStats
 from aerialpush.training.train import _episode_metrics
 
