@@ -86,13 +86,9 @@ def f_minus(d, gain, threshold):
 
 
 @ti.func
-def _column3(state: ti.template(), i_b, k, first):
-    return vec3(state[i_b, k, first], state[i_b, k, first + 1], state[i_b, k, first + 2])
-
-
-@ti.func
 def _body(state: ti.template(), i_b, k):
-    """(pos, quat, vel, omega) of body k of env i_b in the exported state."""
+    """(pos, quat, vel, omega) of body k of env i_b in the exported state (STATE_FIELDS)."""
+    pos = vec3(state[i_b, k, POS], state[i_b, k, POS + 1], state[i_b, k, POS + 2])
     quat = ti.Vector(
         [
             state[i_b, k, QUAT],
@@ -101,12 +97,14 @@ def _body(state: ti.template(), i_b, k):
             state[i_b, k, QUAT + 3],
         ]
     )
-    return (
-        _column3(state, i_b, k, POS),
-        quat,
-        _column3(state, i_b, k, VEL),
-        _column3(state, i_b, k, OMEGA),
-    )
+    vel = vec3(state[i_b, k, VEL], state[i_b, k, VEL + 1], state[i_b, k, VEL + 2])
+    omega = vec3(state[i_b, k, OMEGA], state[i_b, k, OMEGA + 1], state[i_b, k, OMEGA + 2])
+    return pos, quat, vel, omega
+
+
+@ti.func
+def _position(state: ti.template(), i_b, k):
+    return vec3(state[i_b, k, POS], state[i_b, k, POS + 1], state[i_b, k, POS + 2])
 
 
 @ti.func
@@ -126,7 +124,7 @@ def _against_goal(
     the manipulator point p_m and the object's position (W), the object's xy in float32, the
     goal's xy, d_og^xy and its decrease since the previous step (prev_xy)."""
     pos_v, quat_v, vel_v, omega_v = _body(state, i_b, VEHICLE)
-    pos_o = _column3(state, i_b, OBJECT, POS)
+    pos_o = _position(state, i_b, OBJECT)
     rot = quat_to_mat(quat_v)
     p_m = pos_v + rot @ ti.Vector(p.manipulator_origin)
     ox = ti.cast(pos_o[0], ti.f32)
