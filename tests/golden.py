@@ -4,13 +4,15 @@ Run as a script in its own process (Taichi and torch each on one thread, so the 
 depend on the machine's core count):
 
     python tests/golden.py OUT.pt            # compute and save
-    python tests/golden.py --write           # write tests/golden/golden-<this machine>.pt
+    python tests/golden.py --write           # write tests/golden/golden-<this machine's model>.pt
     python tests/golden.py --arch cuda OUT.pt  # the same on the CUDA backend (tests/test_gpu.py)
 
 Floating point results depend on the CPU: Taichi compiles for the host's instruction set and torch
-dispatches its kernels by it (an AVX2 and an AVX-512 machine round differently, and 200 steps of
-contact dynamics amplify one rounding step into millimetres). So goldens are kept per machine
-signature (`machine_signature()`). `tests/test_golden.py` recomputes them and compares bit for bit
+dispatches its kernels by it (an AVX2 and an AVX-512 machine round differently, so did two AVX-512
+CPU models of one vendor, and 200 steps of contact dynamics amplify one rounding step into
+millimetres). So goldens are kept per machine signature (`machine_signature()`, with the CPU
+model; a file named without the model serves the machines of its instruction set that have
+none of their own). `tests/test_golden.py` recomputes them and compares bit for bit
 with this machine's file; on a machine without one it compares the early, not yet chaotic,
 quantities (`EARLY_KEYS`) with every recorded file within a tolerance. A change that alters
 behaviour on purpose rewrites the files in the same commit and says why.
@@ -37,24 +39,36 @@ EARLY_KEYS = {
 }
 
 
-def machine_signature() -> str:
+def machine_signature(model: bool = True) -> str:
     """What the floating-point results depend on: CPU architecture, vendor, and the instruction
     set torch dispatches to (which follows the one Taichi's LLVM compiles for), e.g.
-    'x86_64-AuthenticAMD-AVX2'."""
-    vendor = "unknown"
+    'x86_64-AuthenticAMD-AVX2', and with `model` the CPU's family and model as well (two
+    AVX-512 machines of one vendor were seen to round differently), e.g.
+    'x86_64-AuthenticAMD-AVX512-f25m17'."""
+    info = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith(("vendor_id", "CPU implementer")):
-                vendor = line.split(":", 1)[1].strip()
-                break
+            key, _, value = line.partition(":")
+            info.setdefault(key.strip(), value.strip())
     except OSError:
         pass
+    vendor = info.get("vendor_id") or info.get("CPU implementer") or "unknown"
     capability = torch.backends.cpu.get_cpu_capability()
-    return f"{platform.machine()}-{vendor}-{capability}".replace(" ", "_")
+    signature = f"{platform.machine()}-{vendor}-{capability}"
+    if model and "cpu family" in info and "model" in info:
+        signature += f"-f{info['cpu family']}m{info['model']}"
+    return signature.replace(" ", "_")
 
 
 def golden_path(signature: str | None = None) -> Path:
-    return GOLDEN_DIR / f"golden-{signature or machine_signature()}.pt"
+    """This machine's golden file: the one of its CPU model if recorded, else the one of its
+    architecture, vendor and instruction set (a file recorded before models were told apart);
+    with `signature`, that signature's file."""
+    if signature is not None:
+        return GOLDEN_DIR / f"golden-{signature}.pt"
+    own = GOLDEN_DIR / f"golden-{machine_signature()}.pt"
+    coarse = GOLDEN_DIR / f"golden-{machine_signature(model=False)}.pt"
+    return own if own.exists() or not coarse.exists() else coarse
 
 
 def env_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
@@ -147,7 +161,7 @@ def main(argv: list[str]) -> None:
     if argv[:1] == ["--arch"] and len(argv) >= 2:
         arch, argv = argv[1], argv[2:]
     if argv == ["--write"] and arch == "cpu":
-        target = golden_path()
+        target = golden_path(machine_signature())
         target.parent.mkdir(exist_ok=True)
     elif len(argv) == 1:
         target = Path(argv[0])
