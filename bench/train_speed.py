@@ -52,9 +52,12 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "debug": ("debug", []),
     "cpu": ("cpu", []),
     "paper": ("paper", []),
+    "paper-compile": ("paper", ["agent.compile=true"]),
     "cpu-bf16": ("cpu", [BF16]),
-    # the world model's scan compiled by torch.compile (agent.compile)
+    # the whole update compiled by torch.compile (agent.compile): one torch thread, and two
     "cpu-compile": ("cpu", ["agent.compile=true"]),
+    "cpu-compile-2threads": ("cpu", ["agent.compile=true", "torch_threads=2"]),
+    "cpu-2threads": ("cpu", ["torch_threads=2"]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),
@@ -103,8 +106,8 @@ def measure(case: str, updates: int, device: str) -> dict:
             torch.cuda.synchronize()
 
     batch = {k: v.to(device) for k, v in replay.sample(config.batch, config.seq_len).items()}
-    wm_times, ac_times = [], []
-    for k in range(updates + 2):  # two warm-up updates
+    wm_times, ac_times, first_updates = [], [], []
+    for k in range(updates + 2):  # two warm-up updates (compilation, with agent.compile)
         sync()
         start = time.perf_counter()
         posts, _ = agent.update_world_model(batch)
@@ -115,6 +118,8 @@ def measure(case: str, updates: int, device: str) -> dict:
         if k >= 2:
             wm_times.append(mid - start)
             ac_times.append(time.perf_counter() - mid)
+        else:
+            first_updates.append(time.perf_counter() - start)
     wm, ac = sum(wm_times) / updates, sum(ac_times) / updates
 
     # collection + updates at the preset's ratio, through the real training loop
@@ -133,6 +138,9 @@ def measure(case: str, updates: int, device: str) -> dict:
         "depth": config.env.depth,
         "parameters": params,
         "batch": f"{config.batch}x{config.seq_len}",
+        "torch_threads": torch.get_num_threads(),
+        "compile": config.agent.compile,
+        "first_update_s": first_updates[0],  # compilation included (from the cache, if warm)
         "update_s": wm + ac,
         "world_model_s": wm,
         "actor_critic_s": ac,

@@ -139,7 +139,7 @@ def train_goldens(arch: str = "cpu") -> dict[str, torch.Tensor]:
         trainer.update_credit += env.num_envs / trainer.train_every
         while trainer.update_credit >= 1.0:
             metrics = trainer.update()
-            rows.append([metrics[k] for k in keys])
+            rows.append([float(metrics[k]) for k in keys])
             trainer.update_credit -= 1.0
     return {
         "train/losses": torch.tensor(rows[:TRAIN_UPDATES], dtype=torch.float64),

@@ -157,24 +157,24 @@ class Behavior(nn.Module):
                 world_model.rssm.feat(posts).detach(), replay, bootstrap
             )
             critic_loss = critic_loss + c.replay_value_scale * replay_loss
-            metrics["ac/replay_value_loss"] = replay_loss.item()
+            metrics["ac/replay_value_loss"] = replay_loss.detach()
             metrics["ac/replay_return"] = replay_return
         metrics.update(
             {
-                "ac/return": returns.mean().item(),
-                "ac/value": values.mean().item(),
-                "ac/return_scale": float(scale),
-                "ac/entropy": dist.entropy().mean().item(),
-                "ac/imagined_reward": rewards.mean().item(),
+                "ac/return": returns.mean().detach(),
+                "ac/value": values.mean().detach(),
+                "ac/return_scale": scale.detach().float(),
+                "ac/entropy": dist.entropy().mean().detach(),
+                "ac/imagined_reward": rewards.mean().detach(),
             }
         )
         std = dist.std.detach().reshape(-1, dist.std.shape[-1]).mean(0)
-        metrics.update({f"ac/std/{i}": v for i, v in enumerate(std.tolist())})
+        metrics.update({f"ac/std/{i}": std[i] for i in range(std.shape[0])})
         return actor_loss, critic_loss, metrics
 
     def replay_value_loss(
         self, feat: torch.Tensor, replay: dict[str, torch.Tensor], bootstrap: torch.Tensor
-    ) -> tuple[torch.Tensor, float]:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """The reference's replay value loss on replayed states feat [K, B, F] (detached) with
         their replay entries [K, B] and bootstrap values [K, B] (the imagination return from
         each state): mean over the K - 1 states with a target of
@@ -198,12 +198,12 @@ class Behavior(nn.Module):
             self.two_hot.loss(logits, target)
             + c.slow_critic_reg * self.two_hot.loss(logits, slow_target)
         )
-        return loss.mean(), (target * weight).sum().item() / max(weight.sum().item(), 1.0)
+        return loss.mean(), (target * weight).sum() / weight.sum().clamp_min(1.0)
 
     @torch.no_grad()
     def calibration(
         self, world_model, posts: dict[str, torch.Tensor], replay: dict[str, torch.Tensor]
-    ) -> dict[str, float]:
+    ) -> dict[str, torch.Tensor]:
         """The critic against real rewards on every replayed posterior state [T, B]:
         G_t = the discounted sum of the real rewards (reward head's units) from t to the end of
         the window or the episode, plus gamma^n times the critic's value where it is cut (0 after
@@ -222,9 +222,9 @@ class Behavior(nn.Module):
             1.0,
             self.config.gamma,
         )
-        count = max(weight.sum().item(), 1.0)
-        value = (values[:-1] * weight).sum().item() / count
-        target = (mc_return * weight).sum().item() / count
+        count = weight.sum().clamp_min(1.0)
+        value = (values[:-1] * weight).sum() / count
+        target = (mc_return * weight).sum() / count
         return {
             "diag/critic_value": value,
             "diag/real_return": target,

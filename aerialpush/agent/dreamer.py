@@ -29,11 +29,12 @@ class DreamerConfig:
     # parameters, optimiser and losses in float32), as the reference's bfloat16 compute;
     # "fp32": everything in float32
     precision: str = "fp32"
-    # torch.compile the world model's scan over time (RSSM.observe, fused over its steps):
-    # 2.3x faster forward and backward for the `cpu` preset's batch (0.11 s instead of 0.25 s,
-    # measured on the 2-core machine) after a one-off compilation of several minutes per process
-    # (cached on disk by torch's inductor); its latent samples come from inductor's random
-    # numbers, not torch's global generator, so a run differs from the same seed without it
+    # torch.compile the update: the world model's loss and the actor's and critic's losses in
+    # imagination, each one graph forward and one backward (inductor on the CPU), fused Adam
+    # steps, metrics kept as tensors (no host synchronisation inside an update). Compilation is
+    # paid once per machine (inductor's disk cache). Its random draws (latent samples, actions)
+    # come from inductor's generator, not torch's global one, so a run differs from the same
+    # seed without it; with the draws made eager (tests), the losses and gradients agree
     compile: bool = False
 
     def __post_init__(self):
@@ -56,20 +57,23 @@ class Dreamer:
         self.device = torch.device(device)
         self.action_dim = action_dim
         self.world_model = WorldModel(obs_space, action_dim, c.world_model).to(self.device)
-        if c.compile:
-            rssm = self.world_model.rssm
-            rssm.observe = torch.compile(rssm.observe, dynamic=False)
         self.behavior = Behavior(self.world_model.rssm.feat_dim, action_dim, c.behavior).to(
             self.device
         )
-        self.model_opt = torch.optim.Adam(
-            self.world_model.parameters(), lr=c.model_lr, eps=c.adam_eps
-        )
-        self.actor_opt = torch.optim.Adam(
-            self.behavior.actor.parameters(), lr=c.actor_lr, eps=c.adam_eps
-        )
+        # the losses, as called by the update: compiled graphs or the modules' own methods
+        self.world_model_loss = self.world_model.loss
+        self.behavior_loss = self.behavior.loss
+        if c.compile:
+            # on a GPU the graphs are also captured as CUDA graphs (launch overhead, not FLOPs,
+            # bounds an update of these small networks there)
+            mode = "reduce-overhead" if self.device.type == "cuda" else None
+            self.world_model_loss = torch.compile(self.world_model.loss, dynamic=False, mode=mode)
+            self.behavior_loss = torch.compile(self.behavior.loss, dynamic=False, mode=mode)
+        adam = {"eps": c.adam_eps, "fused": True} if c.compile else {"eps": c.adam_eps}
+        self.model_opt = torch.optim.Adam(self.world_model.parameters(), lr=c.model_lr, **adam)
+        self.actor_opt = torch.optim.Adam(self.behavior.actor.parameters(), lr=c.actor_lr, **adam)
         self.critic_opt = torch.optim.Adam(
-            self.behavior.critic.parameters(), lr=c.critic_lr, eps=c.adam_eps
+            self.behavior.critic.parameters(), lr=c.critic_lr, **adam
         )
         self.num_envs = num_envs
         self.actor = self.recurrent_actor(num_envs)
@@ -114,9 +118,14 @@ class Dreamer:
             self.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"
         )
 
-    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        """One update of the world model, critic and actor on batch {name: [T, B, ...]}."""
-        batch = {k: v.to(self.device) for k, v in batch.items()}
+    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One update of the world model, critic and actor on batch {name: [T, B, ...]}.
+        Returns the metrics as 0-dim tensors on the agent's device (read them when logging: no
+        host synchronisation happens inside the update); NaN marks a metric this batch does
+        not report (e.g. the reward head at completions, when the batch has none)."""
+        batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
+        if self.config.compile and self.device.type == "cuda":
+            torch.compiler.cudagraph_mark_step_begin()  # the previous update's outputs are done
         posts, metrics = self.update_world_model(batch)
         metrics.update(self.update_behavior(*self.behavior_inputs(batch, posts)))
         return metrics
@@ -137,38 +146,46 @@ class Dreamer:
             replay = {k: v[burn_in:] for k, v in replay.items()}
         return posts, replay
 
-    def update_world_model(self, batch: dict[str, torch.Tensor]) -> tuple[dict, dict[str, float]]:
+    def update_world_model(
+        self, batch: dict[str, torch.Tensor]
+    ) -> tuple[dict, dict[str, torch.Tensor]]:
         """One world-model step on a batch on the agent's device; returns the posterior states
         [T, B, ...] (the imagination starts) and metrics."""
         with self.autocast():
-            model_loss, posts, metrics = self.world_model.loss(batch)
+            model_loss, posts, metrics = self.world_model_loss(batch)
         self.model_opt.zero_grad(set_to_none=True)
         model_loss.backward()
         torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), self.config.grad_clip)
         self.model_opt.step()
-        metrics["wm/loss"] = model_loss.item()
+        metrics["wm/loss"] = model_loss.detach()
         return posts, metrics
 
     def update_behavior(
         self, posts: dict[str, torch.Tensor], replay: dict[str, torch.Tensor] | None = None
-    ) -> dict[str, float]:
+    ) -> dict[str, torch.Tensor]:
         """One actor and critic step in imagination from posterior states [T, B, ...]; replay:
         the same steps' {reward, is_terminal, is_first, is_last} [T, B] (see Behavior.loss),
         required when behavior.replay_value_scale > 0."""
         with self.autocast():
-            actor_loss, critic_loss, metrics = self.behavior.loss(self.world_model, posts, replay)
+            actor_loss, critic_loss, metrics = self.behavior_loss(self.world_model, posts, replay)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
-        # each loss reaches only its own network (the actor's may flow through the model)
-        actor_loss.backward(inputs=list(self.behavior.actor.parameters()))
-        critic_loss.backward(inputs=list(self.behavior.critic.parameters()))
+        actor, critic = list(self.behavior.actor.parameters()), self.behavior.critic.parameters()
+        if self.config.compile and self.config.behavior.actor_grad == "reinforce":
+            # one backward through the compiled graph: with the score-function gradient the
+            # actor's loss reaches only the actor and the critic's only the critic
+            (actor_loss + critic_loss).backward(inputs=actor + list(critic))
+        else:
+            # each loss reaches only its own network (the actor's may flow through the model)
+            actor_loss.backward(inputs=actor, retain_graph=self.config.compile)
+            critic_loss.backward(inputs=list(critic))
         torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), self.config.grad_clip)
         torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), self.config.grad_clip)
         self.actor_opt.step()
         self.critic_opt.step()
         self.behavior.update_slow_critic()
-        metrics["ac/actor_loss"] = actor_loss.item()
-        metrics["ac/critic_loss"] = critic_loss.item()
+        metrics["ac/actor_loss"] = actor_loss.detach()
+        metrics["ac/critic_loss"] = critic_loss.detach()
         return metrics
 
 

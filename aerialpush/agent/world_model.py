@@ -7,6 +7,7 @@ that keeps each sequence's cold-started first steps out of the losses."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -17,6 +18,13 @@ from aerialpush.agent.distributions import TWO_HOT_SPACES, make_two_hot, symlog
 from aerialpush.agent.networks import ConvDecoder, ConvEncoder, mlp
 from aerialpush.agent.obs_scale import RunningScale
 from aerialpush.agent.rssm import RSSM, RSSMConfig, kl_loss
+
+# the metrics of the reward head at completion steps: NaN in a batch without any
+COMPLETION_METRICS = (
+    "wm/reward_pred_completion",
+    "wm/reward_true_completion",
+    "wm/completion_steps",
+)
 
 
 @dataclass(frozen=True)
@@ -198,25 +206,28 @@ class WorldModel(nn.Module):
         # the first burn_in steps start from a zero state mid-episode: not trained on
         losses = {k: v[c.burn_in :] for k, v in losses.items()}
         total = sum(v.mean() for v in losses.values())
-        metrics = {f"wm/{k}": v.mean().item() for k, v in losses.items()}
-        metrics["wm/kl_dyn"] = dyn[c.burn_in :].mean().item()
-        metrics["wm/kl_rep"] = rep[c.burn_in :].mean().item()
+        metrics = {f"wm/{k}": v.mean().detach() for k, v in losses.items()}
+        metrics["wm/kl_dyn"] = dyn[c.burn_in :].mean().detach()
+        metrics["wm/kl_rep"] = rep[c.burn_in :].mean().detach()
         metrics.update(self._completion_metrics(reward_logits, batch["reward"]))
         return total, posts, metrics
 
     @torch.no_grad()
     def _completion_metrics(self, reward_logits: torch.Tensor, reward: torch.Tensor) -> dict:
         """The reward head's mean prediction (env units: reward_offset taken off) at the steps
-        burn_in.. whose real reward exceeds diag_reward_threshold; no keys if there are none."""
+        burn_in.. whose real reward exceeds diag_reward_threshold, their true mean and their
+        count; NaN (not reported, see `MetricMeans`) where there are none. 0-dim tensors, read
+        without a host synchronisation."""
         c = self.config
-        reward = reward[c.burn_in :]
-        hits = reward > c.diag_reward_threshold
-        count = int(hits.sum())
-        if count == 0:
-            return {}
-        pred = self.two_hot.mean(reward_logits[c.burn_in :].detach())[hits] - c.reward_offset
+        reward = reward[c.burn_in :].float()
+        hits = (reward > c.diag_reward_threshold).float()
+        count = hits.sum()
+        pred = self.two_hot.mean(reward_logits[c.burn_in :].detach()) - c.reward_offset
+        none = torch.full_like(count, math.nan)
         return {
-            "wm/reward_pred_completion": pred.mean().item(),
-            "wm/reward_true_completion": reward[hits].mean().item(),
-            "wm/completion_steps": float(count),
+            "wm/reward_pred_completion": torch.where(count > 0, (pred * hits).sum() / count, none),
+            "wm/reward_true_completion": torch.where(
+                count > 0, (reward * hits).sum() / count, none
+            ),
+            "wm/completion_steps": torch.where(count > 0, count, none),
         }

@@ -22,23 +22,33 @@ ActionSource = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 
 
 class MetricMeans:
-    """Per-key running sums of update metrics; `pop()` returns each finite metric averaged over
-    the updates that reported it since the last pop (a metric only some updates report is
-    averaged over those)."""
+    """Per-key running sums of update metrics (floats, or 0-dim tensors on the learner's device,
+    summed there without a host synchronisation); `pop()` returns each metric averaged over the
+    updates that reported a finite value since the last pop (a metric only some updates report,
+    as NaN in the others, is averaged over those), read from the device once."""
 
     def __init__(self):
-        self._sums: dict[str, tuple[float, int]] = {}
+        self._sums: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
 
-    def add(self, metrics: dict[str, float]) -> None:
+    def add(self, metrics: dict[str, float | torch.Tensor]) -> None:
         for key, value in metrics.items():
-            if math.isfinite(value):
-                total, count = self._sums.get(key, (0.0, 0))
-                self._sums[key] = (total + value, count + 1)
+            value = torch.as_tensor(value).detach().to(torch.float64)
+            finite = torch.isfinite(value)
+            total, count = self._sums.get(key, (0.0, 0))
+            self._sums[key] = (total + torch.where(finite, value, 0.0), count + finite.long())
 
     def pop(self) -> dict[str, float]:
-        means = {key: total / count for key, (total, count) in self._sums.items()}
+        keys = list(self._sums)
+        if not keys:
+            return {}
+        totals = torch.stack([self._sums[k][0].cpu() for k in keys]).tolist()
+        counts = torch.stack([self._sums[k][1].cpu() for k in keys]).tolist()
         self._sums = {}
-        return means
+        return {
+            key: total / count
+            for key, total, count in zip(keys, totals, counts, strict=True)
+            if count > 0
+        }
 
 
 @dataclass
@@ -116,7 +126,7 @@ class TrainingLoop:
         self.counters.env_steps += self.env.num_envs
         self.counters.episodes += int(self.obs["is_last"].sum())
 
-    def _count_update(self, metrics: dict[str, float]) -> None:
+    def _count_update(self, metrics: dict[str, float | torch.Tensor]) -> None:
         self._metric_means.add(metrics)
         self.counters.updates += 1
 
@@ -168,7 +178,7 @@ class Trainer(TrainingLoop):
         self.generator = generator
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
-        self.last_metrics: dict[str, float] = {}
+        self.last_metrics: dict[str, torch.Tensor] = {}
 
     def collect(self, source: ActionSource | None = None) -> None:
         """Store the current observation, act (with the agent unless `source` is given), step."""
@@ -192,7 +202,9 @@ class Trainer(TrainingLoop):
         self.prev_action.zero_()
         self.stats.reset()
 
-    def update(self) -> dict[str, float]:
+    def update(self) -> dict[str, torch.Tensor]:
+        """One update on a replayed batch; its metrics as the agent returns them (0-dim tensors
+        for DreamerV3, NaN where not reported)."""
         batch = self.replay.sample(self.batch, self.seq_len, self.generator)
         self.last_metrics = self.agent.train_step(batch)
         self._count_update(self.last_metrics)

@@ -9,7 +9,7 @@ from aerialpush.agent.behavior import BehaviorConfig
 from aerialpush.agent.dreamer import Dreamer, DreamerConfig
 from aerialpush.agent.replay import SequenceReplay
 from aerialpush.agent.rssm import RSSMConfig
-from aerialpush.agent.world_model import WorldModelConfig
+from aerialpush.agent.world_model import COMPLETION_METRICS, WorldModelConfig
 from tests.point_mass import PointMass
 
 
@@ -40,7 +40,7 @@ def test_collect_train_and_act(precision):
         prev = torch.where(obs["is_first"][:, None], 0.0, action)
     before = [p.clone() for p in agent.behavior.actor.parameters()]
     metrics = agent.train_step(replay.sample(8, 16))
-    assert all(math.isfinite(v) for v in metrics.values())
+    assert all(math.isfinite(v) for k, v in metrics.items() if k not in COMPLETION_METRICS)
     assert {"wm/loss", "wm/reward", "ac/return", "ac/actor_loss", "ac/critic_loss"} <= set(metrics)
     assert any(
         not torch.equal(a, b)
@@ -48,36 +48,6 @@ def test_collect_train_and_act(precision):
     )
     # parameters, optimiser state and the losses stay float32 under bfloat16 autocast
     assert all(p.dtype == torch.float32 for p in agent.world_model.parameters())
-
-
-@pytest.mark.slow  # torch.compile takes minutes on 2 cores
-def test_the_compiled_scan_matches_the_eager_one_and_trains():
-    torch.manual_seed(0)
-    env = PointMass(4)
-    eager, compiled = _small_agent(env), _small_agent(env, compile=True)
-    compiled.load_state_dict(eager.state_dict())
-    steps, batch = 16, 8
-    embed = torch.randn(steps, batch, eager.world_model.rssm.post_head[0].in_features - 32)
-    actions = torch.rand(steps, batch, 2) * 2 - 1
-    is_first = torch.zeros(steps, batch, dtype=torch.bool)
-    is_first[0] = True
-    (post_e, prior_e), (post_c, prior_c) = (
-        agent.world_model.rssm.observe(embed, actions, is_first) for agent in (eager, compiled)
-    )
-    # the first step precedes any latent sample (the compiled scan draws its own)
-    assert torch.allclose(post_e["deter"][0], post_c["deter"][0], atol=1e-5)
-    assert torch.allclose(post_e["logits"][0], post_c["logits"][0], atol=1e-5)
-    assert torch.allclose(prior_e["logits"][0], prior_c["logits"][0], atol=1e-5)
-    assert post_c["stoch"].sum(-1).eq(1).all()  # one-hot samples
-    replay = SequenceReplay(env.obs_space, env.action_dim, env.num_envs, capacity=200)
-    obs, prev = env.reset(), torch.zeros(4, 2)
-    for _ in range(60):
-        action = compiled.act(obs)
-        replay.add({**{k: obs[k] for k in env.obs_space}, "action": prev})
-        obs = env.step(action)
-        prev = torch.where(obs["is_first"][:, None], 0.0, action)
-    metrics = compiled.train_step(replay.sample(batch, steps))
-    assert all(math.isfinite(v) for v in metrics.values())
 
 
 def test_compile_must_be_a_bool():

@@ -39,8 +39,15 @@ def zero_return(episodes: int = 32, seed: int = 99) -> float:
     return float(total.mean())
 
 
-@pytest.mark.parametrize("precision", ["fp32", pytest.param("bf16", marks=pytest.mark.slow)])
-def test_dreamer_learns_point_mass(precision):
+@pytest.mark.parametrize(
+    "precision, compile",
+    [
+        ("fp32", False),
+        pytest.param("bf16", False, marks=pytest.mark.slow),
+        pytest.param("fp32", True, marks=pytest.mark.slow, id="fp32-compiled"),
+    ],
+)
+def test_dreamer_learns_point_mass(precision, compile):
     torch.manual_seed(0)
     env = PointMass(8, seed=0)
     config = DreamerConfig(
@@ -52,6 +59,7 @@ def test_dreamer_learns_point_mass(precision):
         actor_lr=1e-4,
         critic_lr=3e-4,
         precision=precision,
+        compile=compile,
     )
     agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config)
     replay = SequenceReplay(env.obs_space, env.action_dim, env.num_envs, capacity=5000)

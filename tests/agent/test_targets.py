@@ -14,7 +14,7 @@ from aerialpush.agent.obs_scale import RunningScale
 from aerialpush.agent.replay import SequenceReplay
 from aerialpush.agent.returns import lambda_returns, replay_lambda_returns
 from aerialpush.agent.rssm import RSSMConfig
-from aerialpush.agent.world_model import WorldModel, WorldModelConfig
+from aerialpush.agent.world_model import COMPLETION_METRICS, WorldModel, WorldModelConfig
 from tests.point_mass import PointMass
 
 SMALL_RSSM = RSSMConfig(deter=16, hidden=16, groups=2, classes=4)
@@ -235,7 +235,8 @@ def test_reward_offset_shifts_the_reward_target_by_exactly_the_offset(space):
     assert metrics["wm/reward_true_completion"] == 1500.0
     assert metrics["wm/completion_steps"] == 2.0
     no_completion = _wm_batch(reward=torch.zeros(5, 2))
-    assert "wm/reward_pred_completion" not in shifted.loss(no_completion)[2]
+    absent = shifted.loss(no_completion)[2]  # no completion in the batch: NaN, not reported
+    assert all(math.isnan(absent[k]) for k in COMPLETION_METRICS)
 
 
 @pytest.mark.parametrize("learn_terminations", [True, False])
@@ -337,7 +338,7 @@ def test_train_step_with_every_option_on():
         prev = torch.where(obs["is_first"][:, None], 0.0, action)
     for _ in range(2):
         metrics = agent.train_step(replay.sample(8, 16))
-    assert all(math.isfinite(v) for v in metrics.values())
+    assert all(math.isfinite(v) for k, v in metrics.items() if k not in COMPLETION_METRICS)
     assert {"ac/replay_value_loss", "ac/replay_return", "diag/critic_bias", "ac/std/1"} <= set(
         metrics
     )
