@@ -54,10 +54,11 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "paper": ("paper", []),
     "paper-compile": ("paper", ["agent.compile=true"]),
     "cpu-bf16": ("cpu", [BF16]),
-    # the whole update compiled by torch.compile (agent.compile): one torch thread, and two
+    # the whole update compiled by torch.compile (agent.compile), at the preset's threads (all
+    # cores) and at one torch thread (two runs side by side)
     "cpu-compile": ("cpu", ["agent.compile=true"]),
-    "cpu-compile-2threads": ("cpu", ["agent.compile=true", "torch_threads=2"]),
-    "cpu-2threads": ("cpu", ["torch_threads=2"]),
+    "cpu-1thread": ("cpu", ["torch_threads=1"]),
+    "cpu-compile-1thread": ("cpu", ["agent.compile=true", "torch_threads=1"]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),
