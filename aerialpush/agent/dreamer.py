@@ -170,17 +170,18 @@ class Dreamer:
             actor_loss, critic_loss, metrics = self.behavior_loss(self.world_model, posts, replay)
         self.actor_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
-        actor, critic = list(self.behavior.actor.parameters()), self.behavior.critic.parameters()
+        actor = list(self.behavior.actor.parameters())
+        critic = list(self.behavior.critic.parameters())
         if self.config.compile and self.config.behavior.actor_grad == "reinforce":
             # one backward through the compiled graph: with the score-function gradient the
             # actor's loss reaches only the actor and the critic's only the critic
-            (actor_loss + critic_loss).backward(inputs=actor + list(critic))
+            (actor_loss + critic_loss).backward(inputs=actor + critic)
         else:
             # each loss reaches only its own network (the actor's may flow through the model)
             actor_loss.backward(inputs=actor, retain_graph=self.config.compile)
-            critic_loss.backward(inputs=list(critic))
-        torch.nn.utils.clip_grad_norm_(self.behavior.actor.parameters(), self.config.grad_clip)
-        torch.nn.utils.clip_grad_norm_(self.behavior.critic.parameters(), self.config.grad_clip)
+            critic_loss.backward(inputs=critic)
+        torch.nn.utils.clip_grad_norm_(actor, self.config.grad_clip)
+        torch.nn.utils.clip_grad_norm_(critic, self.config.grad_clip)
         self.actor_opt.step()
         self.critic_opt.step()
         self.behavior.update_slow_critic()
