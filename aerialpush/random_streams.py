@@ -106,6 +106,16 @@ class RandomStreams:
         # the top 24 bits: every float32 multiple of 2^-24 in [0, 1), never 1.0
         return ((bits >> 8).to(torch.float32) * 2.0**-24).reshape(len(index), *shape)
 
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """Each env's draw count [N] (the keys come from the config)."""
+        return {"count": self.count.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        count = torch.as_tensor(state["count"], dtype=torch.int64)
+        if count.shape != self.count.shape:
+            raise ValueError(f"{count.shape[0]} saved stream counts for {self.num_envs} streams")
+        self.count = count.to(self.device).clone()
+
     def normal(self, shape: Sequence[int] = (), envs: torch.Tensor | None = None) -> torch.Tensor:
         """[n, *shape] float32 standard normals (Box-Muller of one draw of 2 x shape uniforms)."""
         shape = tuple(int(s) for s in shape)

@@ -103,6 +103,26 @@ class World:
                     self.touch[i_b, c] = 0
 
     @ti.kernel
+    def load_state(
+        self, src: ti.types.ndarray(), thrust: ti.types.ndarray(), touch: ti.types.ndarray()
+    ):
+        """Every env's body states [N, 2, 13], rotor thrusts [N, 4] and contact flags [N, 5] as
+        `get_state` wrote them, bit for bit (no normalisation): a saved state restored."""
+        for i_b in range(self.num_envs):
+            for k in ti.static(range(2)):
+                self.pos[i_b, k] = vec3(src[i_b, k, 0], src[i_b, k, 1], src[i_b, k, 2])
+                self.quat[i_b, k] = vec4(
+                    src[i_b, k, 3], src[i_b, k, 4], src[i_b, k, 5], src[i_b, k, 6]
+                )
+                self.vel[i_b, k] = vec3(src[i_b, k, 7], src[i_b, k, 8], src[i_b, k, 9])
+                self.omega[i_b, k] = vec3(src[i_b, k, 10], src[i_b, k, 11], src[i_b, k, 12])
+            self.rotor_thrust[i_b] = vec4(
+                thrust[i_b, 0], thrust[i_b, 1], thrust[i_b, 2], thrust[i_b, 3]
+            )
+            for c in ti.static(range(NUM_TOUCH_FLAGS)):
+                self.touch[i_b, c] = touch[i_b, c]
+
+    @ti.kernel
     def set_env_params(self, mu: ti.types.ndarray(), force: ti.types.ndarray()):
         """Object-table friction mu [N] and external force on the object [N, 3] (N, in W)."""
         for i_b in range(self.num_envs):

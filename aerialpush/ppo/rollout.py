@@ -65,5 +65,25 @@ class Rollout:
             lam,
         )
 
+    ROWS = (
+        "obs",
+        "raw_actions",
+        "log_probs",
+        "values",
+        "rewards",
+        "terminations",
+        "truncations",
+        "valid",
+    )
+
+    def state_dict(self) -> dict:
+        """The rows so far and how many there are (tensors and an int)."""
+        return {**{k: getattr(self, k).clone() for k in self.ROWS}, "position": self.position}
+
+    def load_state_dict(self, state: dict) -> None:
+        for key in self.ROWS:
+            getattr(self, key).copy_(state[key])
+        self.position = int(state["position"])
+
     def clear(self) -> None:
         self.position = 0

@@ -196,6 +196,45 @@ class Simulator:
             state[:, body_index(body), sl] = value
         self._write(state, thrust, mask)
 
+    def state_dict(self) -> dict[str, torch.Tensor | int]:
+        """Everything the next step depends on, copied: the bodies [N, 2, 13], rotor thrusts
+        [N, 4], contact flags [N, 5], friction [N], the external object force [N, 3] and the
+        current command [N, 4] with its mode. `load_state_dict` restores it bit for bit."""
+        self._refresh()
+        return {
+            "bodies": self._state.clone(),
+            "rotor_thrust": self._thrust.clone(),
+            "touch": self._touch.clone(),
+            "friction": self._mu.clone(),
+            "object_force": self._object_force.clone(),
+            "command": self._command.clone(),
+            "command_mode": int(self._mode),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict()` of a simulator with the same number of envs and precision."""
+        bodies = state["bodies"]
+        if tuple(bodies.shape) != tuple(self._state.shape) or bodies.dtype != self.dtype:
+            raise ValueError(
+                f"a saved simulator state of shape {tuple(bodies.shape)} ({bodies.dtype}) does "
+                f"not fit this simulator's {tuple(self._state.shape)} ({self.dtype})"
+            )
+
+        def on_device(key: str, like: torch.Tensor) -> torch.Tensor:
+            return state[key].to(device=self.device, dtype=like.dtype).contiguous()
+
+        self.world.load_state(
+            on_device("bodies", self._state),
+            on_device("rotor_thrust", self._thrust),
+            on_device("touch", self._touch),
+        )
+        self._fresh = False
+        self._mu = on_device("friction", self._mu)
+        self._object_force = on_device("object_force", self._object_force)
+        self._upload_env_params()
+        self._command = on_device("command", self._command)
+        self._mode = int(state["command_mode"])
+
     def _write(self, state: torch.Tensor, thrust: torch.Tensor, mask: torch.Tensor | None) -> None:
         if mask is None:
             mask_i = torch.ones(self.num_envs, dtype=torch.int32, device=self.device)

@@ -170,6 +170,31 @@ class PushEnv:
         self.prev_object_xy = obj_xy.clone()
         return obs
 
+    def state_dict(self) -> dict:
+        """Where every env stands, copied: the simulator's state, the goals, the task's
+        counters, which envs reset at the next step, and the random streams' draw counts.
+        `load_state_dict` on an env of the same config continues exactly where this one was."""
+        return {
+            "sim": self.sim.state_dict(),
+            "goal_xy": self.goal_xy.clone(),
+            "prev_object_xy": self.prev_object_xy.clone(),
+            "goals_completed": self.goals_completed.clone(),
+            "counters": self._counters.clone(),
+            "needs_reset": self._needs_reset.clone(),
+            "goal_streams": self._goals.streams.state_dict(),
+            "start_streams": self._start_streams.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict()` (an env of the same number of envs and precision)."""
+        self.sim.load_state_dict(state["sim"])
+        for name in ("goal_xy", "prev_object_xy", "goals_completed"):
+            getattr(self, name).copy_(state[name])
+        self._counters.copy_(state["counters"])  # in place: the named views stay valid
+        self._needs_reset = state["needs_reset"].to(self.device).clone()
+        self._goals.streams.load_state_dict(state["goal_streams"])
+        self._start_streams.load_state_dict(state["start_streams"])
+
     # ------------------------------------------------------------------ internals
     def _reset_envs(self, mask: torch.Tensor) -> None:
         if not mask.any():

@@ -72,16 +72,24 @@ class TrainingRun:
             counters=asdict(self.counters),
             obs_space=space_to_json(self.env.obs_space),
             action_dim=self.agent.action_dim,
+            **({"loop": self.trainer.state_dict()} if full else {}),
         )
 
-    def resume(self, logdir: Path) -> None:
-        """Load the agent, optimisers and counters of `logdir/latest.pt` and its replay."""
+    def resume(self, logdir: Path) -> bool:
+        """Load the agent, optimisers and counters of `logdir/latest.pt` and its replay, and
+        the loop's state (env, episodes, random streams) where the checkpoint has it: then the
+        run continues exactly as it would have without the stop. Returns whether it did (an
+        older checkpoint without the loop's state starts fresh episodes)."""
         payload = load_checkpoint(Path(logdir) / LATEST)
         self.agent.load_state_dict(payload["agent"])
         self.trainer.counters = Counters(**payload["counters"])
         replay_file = Path(logdir) / REPLAY
         if self.replay is not None and replay_file.is_file():
             self.replay.load_state_dict(torch.load(replay_file, weights_only=True))
+        if "loop" not in payload:
+            return False
+        self.trainer.load_state_dict(payload["loop"])
+        return True
 
 
 def build_run(config: TrainConfig) -> TrainingRun:

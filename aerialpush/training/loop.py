@@ -119,6 +119,32 @@ class TrainingLoop:
         """One env step for every env, with the learner's actions, and the updates it pays for."""
         raise NotImplementedError
 
+    def state_dict(self) -> dict:
+        """Where the loop stands between two steps, for a resume that continues exactly as an
+        uninterrupted run would: the current observation, the running episode sums, the env's
+        state (`env.state_dict()`) and torch's global random state (the agent's samples).
+        Subclasses add their own parts. Tensors and plain containers only."""
+        state = {
+            "obs": dict(self.obs),
+            "episode_returns": self.stats.returns.clone(),
+            "episode_lengths": self.stats.lengths.clone(),
+            "env": self.env.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+        if torch.cuda.is_available() and torch.cuda.is_initialized():
+            state["cuda_rng"] = torch.cuda.get_rng_state_all()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a `state_dict()` of a loop over the same env and learner configuration."""
+        self.obs = dict(state["obs"])
+        self.stats.returns = state["episode_returns"].clone()
+        self.stats.lengths = state["episode_lengths"].clone()
+        self.env.load_state_dict(state["env"])
+        torch.set_rng_state(state["torch_rng"])
+        if "cuda_rng" in state and torch.cuda.is_available():
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
+
     def _advance(self, action: torch.Tensor) -> None:
         """Step the env with `action` [N, A]; count the steps and record finished episodes."""
         self.obs = _to_cpu(self.env.step(action))
@@ -179,6 +205,37 @@ class Trainer(TrainingLoop):
         self.prev_action = torch.zeros(env.num_envs, agent.action_dim)
         self.update_credit = 0.0  # env steps collected but not yet paid for with updates
         self.last_metrics: dict[str, torch.Tensor] = {}
+
+    def state_dict(self) -> dict:
+        """The base loop's state, plus the previous actions, the update credit, the replay
+        sampler's random state, the acting policy's recurrent state and the replay's write
+        position (to check, at a resume, that the replay file belongs to this state)."""
+        actor = self.agent.actor
+        return {
+            **super().state_dict(),
+            "prev_action": self.prev_action.clone(),
+            "update_credit": self.update_credit,
+            "generator": None if self.generator is None else self.generator.get_state(),
+            "actor_state": {k: v.clone() for k, v in actor.state.items()},
+            "actor_prev_action": actor.prev_action.clone(),
+            "replay_position": [self.replay.cursor, self.replay.count],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        position = [self.replay.cursor, self.replay.count]
+        if list(state["replay_position"]) != position:
+            raise ValueError(
+                f"the replay (write position {position}) is not the one this loop state was "
+                f"saved with ({list(state['replay_position'])})"
+            )
+        super().load_state_dict(state)
+        self.prev_action = state["prev_action"].clone()
+        self.update_credit = float(state["update_credit"])
+        if state["generator"] is not None and self.generator is not None:
+            self.generator.set_state(state["generator"])
+        actor = self.agent.actor
+        actor.state = {k: v.to(self.agent.device) for k, v in state["actor_state"].items()}
+        actor.prev_action = state["actor_prev_action"].to(self.agent.device)
 
     def collect(self, source: ActionSource | None = None) -> None:
         """Store the current observation, act (with the agent unless `source` is given), step."""

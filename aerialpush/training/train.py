@@ -213,8 +213,11 @@ def train(
     logdir.mkdir(parents=True, exist_ok=True)
     run = build_run(config)
     if resume:
-        run.resume(logdir)
-        echo(f"resumed at {run.counters.env_steps} env steps, {run.counters.updates} updates")
+        exact = run.resume(logdir)
+        where = "" if exact else " (a checkpoint without the loop's state: fresh episodes)"
+        echo(
+            f"resumed at {run.counters.env_steps} env steps, {run.counters.updates} updates{where}"
+        )
     write_json_atomic(logdir / "config.json", to_dict(config))
     log = RunLog(logdir)
     if config.algo == "dreamer" and run.counters.env_steps < config.prefill_steps:

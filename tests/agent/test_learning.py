@@ -63,12 +63,13 @@ def test_dreamer_learns_point_mass(precision, compile):
     )
     agent = Dreamer(env.obs_space, env.action_dim, env.num_envs, config)
     replay = SequenceReplay(env.obs_space, env.action_dim, env.num_envs, capacity=5000)
-    trainer = Trainer(env, agent, replay, batch=16, seq_len=32, train_every=8)
+    # sequences of 16 steps: half the cost of 32 per update; seeds 0-3 passed after 800-1,000
+    trainer = Trainer(env, agent, replay, batch=16, seq_len=16, train_every=8)
     generator = torch.Generator().manual_seed(0)
     trainer.prefill(800, lambda obs: torch.rand(8, 2, generator=generator) * 2 - 1)
     assert zero_return() < -30.0
     history = []
-    for rounds in range(1, 8):  # up to 1,400 updates; typically passes after 800-1,000
+    for rounds in range(1, 8):  # up to 1,400 updates
         trainer.run(800 + rounds * 1600)
         history.append(round(greedy_return(agent), 1))
         if history[-1] > THRESHOLD:

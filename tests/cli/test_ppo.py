@@ -59,9 +59,10 @@ def test_resume_continues_the_counters(run_dir, tmp_path):
     assert result.exit_code == 0, result.output
     assert "resumed at 256 env steps" in result.output
     after = load_checkpoint(copy)
-    # 18 more steps per env; the resumed run starts a fresh rollout: 2 more updates
-    assert after["counters"]["env_steps"] == 400 and after["counters"]["updates"] == 5
-    assert after["agent"]["updates"] == 5 and after["agent"]["obs_norm"]["count"] == 400
+    # 18 more steps per env; the rollout continues where it stopped: 3 more updates, as the
+    # uninterrupted run's 50 steps per env make 6 (tests/training/test_resume.py)
+    assert after["counters"]["env_steps"] == 400 and after["counters"]["updates"] == 6
+    assert after["agent"]["updates"] == 6 and after["agent"]["obs_norm"]["count"] == 400
     wrong = runner.invoke(app, ["train", "--logdir", str(copy), "--resume", "--algo", "dreamer"])
     assert wrong.exit_code == 2 and "trains ppo" in wrong.output
 

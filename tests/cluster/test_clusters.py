@@ -35,6 +35,7 @@ def _ray_cli(*args):
     return _run([*RAY_CLI, *args])
 
 
+@pytest.mark.slow  # ~30 s; tests/cluster/test_sweep.py has a quick HOST:PORT test
 def test_sweep_through_the_cli_on_a_head_node_started_here(tmp_path):
     # `ray stop --force` below stops every Ray process on this machine: first disconnect from
     # the session's local instance (conftest.ray_local), which it would take down with this process
@@ -69,6 +70,7 @@ def test_sweep_through_the_cli_on_a_head_node_started_here(tmp_path):
         _ray_cli("stop", "--force")
 
 
+@pytest.mark.slow  # ~30 s; the chunked sweep on one node: tests/cluster/test_sweep.py
 def test_a_sweep_spreads_over_both_nodes_of_a_two_node_cluster():
     script = Path(__file__).parent / "ray_two_nodes.py"
     env = {**os.environ, **RAY_ENV}

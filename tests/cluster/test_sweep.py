@@ -48,6 +48,21 @@ def test_ray_sweep_equals_the_local_sweep(ray_local, checkpoint, tmp_path):
     assert len({tuple(r) for r in returns}) == 3 and all(len(set(r)) > 1 for r in returns)
 
 
+def test_a_host_port_address_of_a_running_instance_is_used(ray_local, tmp_path):
+    # the quick form of tests/cluster/test_clusters.py's head-node test (slow): the address is
+    # checked against the live GCS port of the session's instance, and the cells run there
+    address = ray_local.get_runtime_context().gcs_address
+    assert address.rsplit(":", 1)[1].isdigit()
+    args = [*SWEEP, "--policy", "scripted", "--chunk-envs", "4"]
+    local = runner.invoke(app, [*args, "--out", str(tmp_path / "local")])
+    assert local.exit_code == 0, local.output
+    on_ray = runner.invoke(app, [*args, "--out", str(tmp_path / "ray"), "--ray", address])
+    assert on_ray.exit_code == 0, on_ray.output
+    assert "[2/2]" in on_ray.output
+    for name in ("sweep.csv", "sweep.json"):
+        assert (tmp_path / "ray" / name).read_text() == (tmp_path / "local" / name).read_text()
+
+
 def test_a_worker_killed_mid_cell_is_retried_with_the_same_results(ray_local, tmp_path):
     from aerialpush.cluster.sweep import sweep_on_ray
     from aerialpush.evaluation.evaluate import EvalConfig, evaluate
