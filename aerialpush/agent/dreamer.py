@@ -1,9 +1,10 @@
 """`Dreamer`: the agent that acts with a per-env recurrent state and trains its world model and
 actor-critic on replayed sequences. It knows only the observation/action specs of its env.
 
-Optimiser (documented substitute): Adam with gradient-norm clipping in place of the reference's
-LaProp with adaptive gradient clipping; learning rates as in DreamerV3 (model 1e-4, actor and critic
-3e-5), no warm-up.
+Optimiser: Adam with gradient-norm clipping (the default, learning rates as in DreamerV3's 2023
+release: model 1e-4, actor and critic 3e-5, no warm-up), or the reference's LaProp with adaptive
+gradient clipping (`optimizer="laprop"`, aerialpush.agent.optim); either with an optional linear
+warm-up of the learning rates.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass, field
 import torch
 
 from aerialpush.agent.behavior import Behavior, BehaviorConfig
+from aerialpush.agent.optim import LaProp, warmup_factor
 from aerialpush.agent.world_model import WorldModel, WorldModelConfig
 
 
@@ -23,8 +25,13 @@ class DreamerConfig:
     model_lr: float = 1e-4
     actor_lr: float = 3e-5
     critic_lr: float = 3e-5
-    grad_clip: float = 100.0
+    grad_clip: float = 100.0  # Adam: the gradients' global norm per network is clipped to this
     adam_eps: float = 1e-8
+    # "adam" (norm clipping at grad_clip) | "laprop" (the reference's: RMS-normalised gradients
+    # with momentum, each tensor's gradient clipped adaptively to `agc` times its norm)
+    optimizer: str = "adam"
+    agc: float = 0.3  # LaProp's adaptive clipping ratio (0: none)
+    warmup: int = 0  # updates of linear learning-rate warm-up (reference: 1,000); 0: none
     # "bf16": forward passes under bfloat16 autocast (matmuls and convolutions in bfloat16,
     # parameters, optimiser and losses in float32), as the reference's bfloat16 compute;
     # "fp32": everything in float32
@@ -42,6 +49,10 @@ class DreamerConfig:
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
         if not isinstance(self.compile, bool):
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
+        if self.optimizer not in ("adam", "laprop"):
+            raise ValueError(f"optimizer must be 'adam' or 'laprop', got {self.optimizer!r}")
+        if self.warmup < 0 or self.agc < 0:
+            raise ValueError(f"warmup and agc must be >= 0, got {self.warmup}, {self.agc}")
 
 
 class Dreamer:
@@ -69,12 +80,20 @@ class Dreamer:
             mode = "reduce-overhead" if self.device.type == "cuda" else None
             self.world_model_loss = torch.compile(self.world_model.loss, dynamic=False, mode=mode)
             self.behavior_loss = torch.compile(self.behavior.loss, dynamic=False, mode=mode)
-        adam = {"eps": c.adam_eps, "fused": True} if c.compile else {"eps": c.adam_eps}
-        self.model_opt = torch.optim.Adam(self.world_model.parameters(), lr=c.model_lr, **adam)
-        self.actor_opt = torch.optim.Adam(self.behavior.actor.parameters(), lr=c.actor_lr, **adam)
-        self.critic_opt = torch.optim.Adam(
-            self.behavior.critic.parameters(), lr=c.critic_lr, **adam
-        )
+        if c.optimizer == "laprop":
+            optimizer = lambda params, lr: LaProp(params, lr=lr, agc=c.agc)  # noqa: E731
+        else:
+            adam = {"eps": c.adam_eps, "fused": True} if c.compile else {"eps": c.adam_eps}
+            optimizer = lambda params, lr: torch.optim.Adam(params, lr=lr, **adam)  # noqa: E731
+        self.model_opt = optimizer(self.world_model.parameters(), c.model_lr)
+        self.actor_opt = optimizer(self.behavior.actor.parameters(), c.actor_lr)
+        self.critic_opt = optimizer(self.behavior.critic.parameters(), c.critic_lr)
+        self.base_lrs = {
+            "model_opt": c.model_lr,
+            "actor_opt": c.actor_lr,
+            "critic_opt": c.critic_lr,
+        }
+        self.updates = 0  # completed train_step calls (the warm-up's clock)
         self.num_envs = num_envs
         self.actor = self.recurrent_actor(num_envs)
 
@@ -101,12 +120,14 @@ class Dreamer:
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "normalizer": self.behavior.normalizer.state_dict(),
+            "updates": self.updates,
         }
 
     def load_state_dict(self, state: dict, optimizers: bool = True) -> None:
         self.world_model.load_state_dict(state["world_model"])
         self.behavior.load_state_dict(state["behavior"])
         self.behavior.normalizer.load_state_dict(state["normalizer"])
+        self.updates = int(state.get("updates", 0))
         if optimizers:
             self.model_opt.load_state_dict(state["model_opt"])
             self.actor_opt.load_state_dict(state["actor_opt"])
@@ -126,9 +147,20 @@ class Dreamer:
         batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
         if self.config.compile and self.device.type == "cuda":
             torch.compiler.cudagraph_mark_step_begin()  # the previous update's outputs are done
+        if self.config.warmup:
+            factor = warmup_factor(self.updates, self.config.warmup)
+            for name, lr in self.base_lrs.items():
+                for group in getattr(self, name).param_groups:
+                    group["lr"] = lr * factor
         posts, metrics = self.update_world_model(batch)
         metrics.update(self.update_behavior(*self.behavior_inputs(batch, posts)))
+        self.updates += 1
         return metrics
+
+    def _clip(self, params) -> None:
+        """Adam's global-norm clipping (LaProp clips each tensor inside its step)."""
+        if self.config.optimizer == "adam":
+            torch.nn.utils.clip_grad_norm_(params, self.config.grad_clip)
 
     def behavior_inputs(self, batch: dict[str, torch.Tensor], posts: dict[str, torch.Tensor]):
         """(posterior states, replay) for `update_behavior` from a batch and its posteriors.
@@ -155,7 +187,7 @@ class Dreamer:
             model_loss, posts, metrics = self.world_model_loss(batch)
         self.model_opt.zero_grad(set_to_none=True)
         model_loss.backward()
-        torch.nn.utils.clip_grad_norm_(self.world_model.parameters(), self.config.grad_clip)
+        self._clip(self.world_model.parameters())
         self.model_opt.step()
         metrics["wm/loss"] = model_loss.detach()
         return posts, metrics
@@ -180,8 +212,8 @@ class Dreamer:
             # each loss reaches only its own network (the actor's may flow through the model)
             actor_loss.backward(inputs=actor, retain_graph=self.config.compile)
             critic_loss.backward(inputs=critic)
-        torch.nn.utils.clip_grad_norm_(actor, self.config.grad_clip)
-        torch.nn.utils.clip_grad_norm_(critic, self.config.grad_clip)
+        self._clip(actor)
+        self._clip(critic)
         self.actor_opt.step()
         self.critic_opt.step()
         self.behavior.update_slow_critic()

@@ -13,7 +13,7 @@ from aerialpush.agent.world_model import COMPLETION_METRICS, WorldModelConfig
 from tests.point_mass import PointMass
 
 
-def _small_agent(env, precision="fp32", compile=False):
+def _small_agent(env, precision="fp32", compile=False, **options):
     cfg = DreamerConfig(
         world_model=WorldModelConfig(
             rssm=RSSMConfig(deter=32, hidden=32, groups=4, classes=4), units=32
@@ -21,6 +21,7 @@ def _small_agent(env, precision="fp32", compile=False):
         behavior=BehaviorConfig(units=32, horizon=5),
         precision=precision,
         compile=compile,
+        **options,
     )
     return Dreamer(env.obs_space, env.action_dim, env.num_envs, cfg)
 
