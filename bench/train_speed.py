@@ -20,6 +20,7 @@ import platform
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -123,12 +124,37 @@ def measure(case: str, updates: int, device: str) -> dict:
             first_updates.append(time.perf_counter() - start)
     wm, ac = sum(wm_times) / updates, sum(ac_times) / updates
 
-    # collection + updates at the preset's ratio, through the real training loop
+    # collection + updates at the preset's ratio, through the real training loop, with the
+    # time of its parts: collection (act, env step, replay add), replay sampling, the update
+    parts = {"collect": 0.0, "sample": 0.0, "update": 0.0}
+
+    def timed(name, function):
+        def wrapper(*args, **kwargs):
+            sync()
+            begin = time.perf_counter()
+            out = function(*args, **kwargs)
+            sync()
+            parts[name] += time.perf_counter() - begin
+            return out
+
+        return wrapper
+
+    trainer.collect = timed("collect", trainer.collect)
+    replay.sample = timed("sample", replay.sample)
+    agent.train_step = timed("update", agent.train_step)
     steps = max(config.train_every * updates, env.num_envs * 4)
     start_steps, start_updates = trainer.counters.env_steps, trainer.counters.updates
     start = time.perf_counter()
     trainer.run(start_steps + steps)
     elapsed = time.perf_counter() - start
+    parts["other"] = elapsed - sum(parts.values())
+    # a checkpoint at the preset's replay capacity (what `checkpoint_every` costs each time)
+    full = build_run(apply_overrides(preset(preset_name).replace(device=device), overrides))
+    begin = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        full.save(Path(tmp) / "latest.pt")
+    checkpoint_s = time.perf_counter() - begin
+    flops = update_flops(agent, batch)
     params = sum(p.numel() for p in agent.world_model.parameters()) + sum(
         p.numel() for p in agent.behavior.parameters()
     )
@@ -147,8 +173,42 @@ def measure(case: str, updates: int, device: str) -> dict:
         "actor_critic_s": ac,
         "train_env_steps_per_s": (trainer.counters.env_steps - start_steps) / elapsed,
         "train_updates_per_s": (trainer.counters.updates - start_updates) / elapsed,
+        "loop_fractions": {k: round(v / elapsed, 4) for k, v in parts.items()},
+        "checkpoint_s": checkpoint_s,
+        "checkpoint_every_s": config.checkpoint_every,
+        "update_gflop": flops / 1e9,
+        "achieved_gflop_per_s": flops / 1e9 * (trainer.counters.updates - start_updates) / elapsed,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
+
+
+def update_flops(agent, batch) -> float:
+    """Floating-point operations of one eager update (forward and backward, matrix products and
+    convolutions: torch's FLOP counter), on a copy of the agent (the original keeps its state)."""
+    import copy
+
+    from torch.utils.flop_counter import FlopCounterMode
+
+    twin = copy.deepcopy(agent)
+    twin.world_model_loss, twin.behavior_loss = twin.world_model.loss, twin.behavior.loss
+    with FlopCounterMode(display=False) as counter:
+        posts, _ = twin.update_world_model(batch)
+        twin.update_behavior(*twin.behavior_inputs(batch, posts))
+    return float(counter.get_total_flops())
+
+
+def matmul_peak(threads: int, size: int = 2048, repeats: int = 10) -> float:
+    """GFLOP/s of float32 [size x size] matrix products on `threads` torch threads: the
+    practical peak the update's rate is compared with."""
+    import torch
+
+    torch.set_num_threads(threads)
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    begin = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * size**3 * repeats / (time.perf_counter() - begin) / 1e9
 
 
 def main() -> None:
@@ -156,7 +216,11 @@ def main() -> None:
     parser.add_argument("--case", choices=sorted(CASES), help="measure one case in this process")
     parser.add_argument("--updates", type=int, default=0, help="timed updates (0: per preset)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--peak", action="store_true", help="the matmul peak on 1 and 2 threads")
     args = parser.parse_args()
+    if args.peak:
+        print(json.dumps({f"matmul_gflop_per_s_{t}thread": matmul_peak(t) for t in (1, 2)}))
+        return
     if args.case:
         print(json.dumps(measure(args.case, args.updates or 10, args.device)))
         return
