@@ -28,10 +28,10 @@ from aerialpush.config import FRICTION_MAX, FRICTION_MIN, SimConfig
 from aerialpush.kernels import camera as kcamera
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.shaded import render_shaded
-from aerialpush.kernels.world import World
 from aerialpush.sim.assets import SceneAssets, load_assets, world_params
 from aerialpush.sim.body_views import BODY_FIELDS, BODY_NAMES, BodyViews, body_index, field_columns
 from aerialpush.sim.runtime import init_taichi, torch_dtype
+from aerialpush.sim.world_pool import lease_world
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class Simulator:
         self.dtype = torch_dtype(self.sim_config.precision)
         self.num_envs = num_envs
         self.params = world_params(self.assets, self.sim_config)
-        self.world = World(num_envs, self.params)
+        self.world = lease_world(self, num_envs, self.params)  # compiled once per process
         n, opts = num_envs, dict(device=self.device, dtype=self.dtype)
         self._state = torch.zeros(n, 2, kc.STATE_WIDTH, **opts)
         self._views = BodyViews.of(self._state)  # named views of the mirror, built once
