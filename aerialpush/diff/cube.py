@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 
 from aerialpush.config import SimConfig
+from aerialpush.diff.inputs import check_mass_and_friction, check_tensor
 from aerialpush.diff.push import DEFAULT_SEGMENT, MODES, push_rollout_kernels, run_rollout
 from aerialpush.kernels.constants import STATE_WIDTH
 from aerialpush.kernels.diff import push as kp
@@ -63,25 +64,31 @@ def rollout_cube(
     """
     sim = sim or SimConfig()
     dtype = torch_dtype(sim.precision)
-    if initial_state.dim() != 2 or initial_state.shape[1] != STATE_WIDTH:
-        raise ValueError(
-            f"initial_state must be [N, {STATE_WIDTH}], got {list(initial_state.shape)}"
-        )
+    if not isinstance(initial_state, torch.Tensor) or initial_state.dim() != 2:
+        raise ValueError(f"initial_state must be a tensor of shape [N, {STATE_WIDTH}]")
     n = initial_state.shape[0]
-    if object_force.dim() != 3 or object_force.shape[1:] != (n, 3) or object_force.shape[0] < 1:
-        raise ValueError(f"object_force must be [S, {n}, 3], got {list(object_force.shape)}")
-    if friction.shape != (n,):
-        raise ValueError(f"friction must be [{n}], got {list(friction.shape)}")
+    if (
+        not isinstance(object_force, torch.Tensor)
+        or object_force.dim() != 3
+        or not object_force.shape[0]
+    ):
+        raise ValueError(f"object_force must be a tensor of shape [S, {n}, 3] with S >= 1")
     if isinstance(segment, bool) or not isinstance(segment, int) or segment < 1:
         raise ValueError(f"segment must be an integer >= 1, got {segment!r}")
+    steps = object_force.shape[0]
     kernels = cube_rollout_kernels(n, segment, sim, assets)
     if object_mass is None:
         object_mass = torch.full((n,), kernels.p.object_mass, dtype=dtype)
-    if object_mass.shape != (n,):
-        raise ValueError(f"object_mass must be [{n}], got {list(object_mass.shape)}")
+    for name, x, shape in (
+        ("initial_state", initial_state, (n, STATE_WIDTH)),
+        ("object_force", object_force, (steps, n, 3)),
+        ("friction", friction, (n,)),
+        ("object_mass", object_mass, (n,)),
+    ):
+        check_tensor(name, x, shape)
+    check_mass_and_friction(object_mass, friction)
     parked = torch.zeros(n, STATE_WIDTH, dtype=dtype)  # the vehicle: not simulated, no contact
     BodyView.of(parked).quat[:, 0] = 1.0
-    steps = object_force.shape[0]
     states, _ = run_rollout(
         kernels, parked, torch.zeros(n, 4, dtype=dtype), initial_state, torch.zeros(steps, n, 4),
         friction, object_mass, object_force, MODES["velocity"], "raise", dtype,

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import torch
 
 from aerialpush.config import SimConfig
+from aerialpush.diff.inputs import check_mass_and_friction, check_tensor
 from aerialpush.diff.segments import SegmentedRollout
 from aerialpush.kernels import constants as kc
 from aerialpush.kernels.diff import push as kp
@@ -62,14 +63,6 @@ def push_rollout_kernels(
             num_envs, segment, params, simulate_vehicle, simulate_object, float(smoothing), serial
         )
     return _kernels[key]
-
-
-def _check(name: str, x: torch.Tensor, shape: tuple[int, ...]) -> None:
-    if not isinstance(x, torch.Tensor) or tuple(x.shape) != shape:
-        got = list(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
-        raise ValueError(f"{name} must be a tensor of shape {list(shape)}, got {got}")
-    if not torch.isfinite(x).all():
-        raise ValueError(f"{name} must be finite")
 
 
 def _raise_unsupported(unsupported: torch.Tensor) -> None:
@@ -156,9 +149,8 @@ def rollout_push(
         ("object_mass", object_mass, (n,)),
         ("object_force", object_force, (s, n, 3)),
     ):
-        _check(name, x, shape)
-    if bool((object_mass <= 0).any()) or bool((friction < 0).any()):
-        raise ValueError("object_mass must be > 0 and friction >= 0")
+        check_tensor(name, x, shape)
+    check_mass_and_friction(object_mass, friction)
     states, counts = run_rollout(
         kernels, vehicle_state, rotor_thrust, object_state, command, friction, object_mass,
         object_force, MODES[mode], on_unsupported, dtype,

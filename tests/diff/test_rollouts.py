@@ -243,3 +243,49 @@ def test_push_rollout_matches_the_simulator():
     assert (traj.vehicle[-1, :, :3] - end[:, 0, :3]).abs().max() < 1e-5
     # in contact and moving after 1 s: 17 mm at mu 0.3, 6 mm at mu 0.8 (measured)
     assert (end[:, 1, 0] - start[:, 1, 0]).min() > 0.004
+
+
+def _cube_inputs(n: int = 2, steps: int = 3):
+    state = torch.zeros(n, 13)
+    state[:, 2], state[:, 3], state[:, 7] = 0.8, 1.0, 0.5  # on the table top, sliding along x
+    return state, torch.zeros(steps, n, 3), torch.full((n,), 0.4)
+
+
+def _with(arguments, index, value):
+    return [value if k == index else a for k, a in enumerate(arguments)]
+
+
+@pytest.mark.parametrize(
+    "index, bad, error, message",
+    [
+        (2, torch.tensor([0.4, -0.1]), ValueError, "friction must be >= 0"),
+        (2, [0.4, 0.4], TypeError, "friction must be a tensor"),
+        (2, torch.ones(2, dtype=torch.float16), TypeError, "friction must be float32"),
+        (0, "nan-velocity", ValueError, "initial_state must be finite"),
+        (0, "float16", TypeError, "initial_state must be float32"),
+        (1, torch.zeros(0, 2, 3), ValueError, "object_force must be a tensor of shape"),
+        (3, torch.tensor([0.25, 0.0]), ValueError, "object_mass must be > 0"),
+    ],
+)
+def test_cube_rollout_names_each_bad_argument(index, bad, error, message):
+    state, force, mu = _cube_inputs()
+    if bad == "nan-velocity":
+        bad = state.clone()
+        bad[1, 7] = float("nan")
+    elif bad == "float16":
+        bad = state.half()
+    arguments = _with([state, force, mu, torch.full((2,), 0.25)], index, bad)
+    with pytest.raises(error, match=message):
+        rollout_cube(*arguments)
+
+
+@pytest.mark.parametrize("index, name", [(0, "vehicle_state"), (3, "command"), (4, "friction")])
+def test_push_rollout_refuses_half_precision(index, name):
+    from aerialpush.diff import rollout_push
+
+    state = torch.zeros(1, 13)
+    state[:, 3] = 1.0
+    arguments = [state, torch.zeros(1, 4), state, torch.zeros(2, 1, 4), torch.ones(1)]
+    arguments[index] = arguments[index].half()
+    with pytest.raises(TypeError, match=f"{name} must be float32 or float64"):
+        rollout_push(*arguments)
