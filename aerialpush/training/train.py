@@ -231,6 +231,8 @@ def train(
             run.trainer.run(config.steps, deadline, monitor, stop)
         finally:
             run.save(logdir / LATEST)
+        if run.counters.updates != monitor.updates_at_log:  # a run shorter than log_every
+            monitor.write_metrics(run.trainer)
     if not stop.requested and config.eval_every and monitor.evaluated_at != run.counters.env_steps:
         monitor.evaluate()
     log.close()

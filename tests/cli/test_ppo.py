@@ -18,9 +18,11 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    """A debug PPO run of 256 env steps (3 updates) with one evaluation during training."""
+    """A debug PPO run of 256 env steps (3 updates) with one evaluation during training; its
+    metrics interval longer than the run (the update metrics are written once, at the end)."""
     logdir = tmp_path_factory.mktemp("run") / "ppo"
     args = ["train", "--preset", "debug", "--algo", "ppo", "--logdir", str(logdir)]
+    args += ["--set", "log_every=100000"]
     result = runner.invoke(app, [*args, "--set", "eval_every=128", "--seed", "3"])
     assert result.exit_code == 0, result.output
     return logdir

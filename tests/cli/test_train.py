@@ -18,9 +18,11 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    """A debug run with a scripted prefill and one evaluation during training."""
+    """A debug run with a scripted prefill and one evaluation during training; its metrics
+    interval longer than the run (the update metrics are written once, at the end)."""
     logdir = tmp_path_factory.mktemp("run") / "debug"
     args = ["train", "--preset", "debug", "--logdir", str(logdir), "--prefill", "scripted:64"]
+    args += ["--set", "log_every=100000"]
     result = runner.invoke(app, [*args, "--set", "eval_every=200", "--seed", "3"])
     assert result.exit_code == 0, result.output
     return logdir
