@@ -29,11 +29,19 @@ smooth and the gradient is exact (it matches central finite differences; tests/d
   lambda_n exactly) the one-sided derivatives differ; the branch taken by the forward pass gives
   the gradient (the `if` of the projection), a one-sided derivative. A cube sliding to rest stops
   inside one substep: the stopping distance is smooth in mu except when that substep changes.
-- Contact onset: a point enters the manifold when its gap falls below the contact margin (a
-  speculative contact with bias = depth / dt) and carries impulse once the normal impulse
-  max(., 0) turns positive. Neither the margin test nor the topology is differentiated: the
-  gradient ignores the effect of a point appearing or vanishing (a jump in the trajectory's
-  derivative, not in the trajectory), and is exact on either side.
+- Contact onset and topology: a point enters the manifold when its gap falls below the contact
+  margin (a speculative contact with bias = depth / dt) and carries impulse once the normal
+  impulse max(., 0) turns positive. Neither the margin test nor the topology is differentiated:
+  the gradient ignores the effect of a point appearing, vanishing or changing its place in the
+  sweep order, and is exact on either side. Such a change can move the trajectory itself, not
+  only its derivative: the 4 Gauss-Seidel sweeps do not converge, so another set or order of
+  points ends at other impulses. Measured on the identify push (2.5 s, float64, no smoothing):
+  between frictions 1e-6 apart near 0.27 the final cube x changes by 9.4e-7 m per step, and by
+  2.3e-6 m more across one such change (mu 0.270046 to 0.270047); with smoothing 0.05 the
+  largest departure in the same window was 1.4e-9 m. For finite-difference checks: a central
+  difference of step h that straddles a jump J errs by about J / (2 h), so use steps well above
+  J / |slope| (here h >= 1e-3 keeps that error near 1e-3 relative) or compare on either side of
+  a change, and expect agreement only between changes.
 - The normal impulse clamp max(lambda, 0) and the torsion clamp give one-sided derivatives at
   equality, like the friction projection.
 
