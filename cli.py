@@ -324,7 +324,7 @@ def render(
     width: int = typer.Option(640, help="frame width (px), at least 640"),
     height: int = typer.Option(360, help="frame height (px), at least 360"),
     camera: str = typer.Option(
-        "fixed", help="fixed | follow (keeps the vehicle and the cube in view)"
+        "follow", help="follow (keeps the vehicle and the cube in view) | fixed (above the table)"
     ),
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""

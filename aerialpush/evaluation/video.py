@@ -39,9 +39,10 @@ class ViewConfig:
     look_at: tuple[float, float, float] = (-0.15, 0.0, 0.78)  # m, W
     hfov_deg: float = 70.0
     inset_scale: int = 2  # depth inset = depth_size * scale px
-    # "fixed": the camera above stays put; "follow": it looks at the midpoint of vehicle and cube
-    # from the fixed camera's direction, backing off so that both stay in view
-    camera: str = "fixed"
+    # "follow" (the default): it looks at the midpoint of vehicle and cube from the fixed
+    # camera's direction, backing off so that both stay in view; "fixed": the camera above the
+    # table stays put (a vehicle that flies off leaves the frame)
+    camera: str = "follow"
     follow_smoothing: float = 0.2  # fraction of the way to the new camera pose per frame
 
     def __post_init__(self):

@@ -243,7 +243,8 @@ def test_follow_camera_keeps_vehicle_and_cube_in_view():
         pixels = project(np.stack([vehicle, cube]))
         assert len(pixels) == 2  # both in front of the camera
         assert ((pixels >= 0) & (pixels < [view.width, view.height])).all(), pixels
-    fixed = ViewConfig()
+    assert ViewConfig().camera == "follow"  # the default
+    fixed = ViewConfig(camera="fixed")
     project = Projector(
         look_at_pose(fixed.camera_position, fixed.look_at),
         fixed.width,
