@@ -43,10 +43,14 @@ ARMS = {
     # evaluation builds envs whose kernels Taichi compiles anew), stopped inside a rollout
     "dreamer": ("dreamer", 320, 160, ("eval_every=128",)),
     "ppo": ("ppo", 320, 136, ()),
+    # the compiled update (its random draws from inductor, seeded from torch's state): ~5 min
+    "dreamer-compiled": ("dreamer", 320, 160, ("agent.compile=true",)),
 }
 
 
-@pytest.mark.parametrize("arm", list(ARMS))
+@pytest.mark.parametrize(
+    "arm", [pytest.param(a, marks=pytest.mark.slow) if "compiled" in a else a for a in ARMS]
+)
 def test_a_resumed_run_continues_bit_for_bit(arm, tmp_path):
     algo, total, stop_at, overrides = ARMS[arm]
     config = apply_overrides(preset("debug", algo), [*overrides, f"steps={total}"])
