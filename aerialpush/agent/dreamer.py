@@ -88,11 +88,9 @@ class Dreamer:
         self.model_opt = optimizer(self.world_model.parameters(), c.model_lr)
         self.actor_opt = optimizer(self.behavior.actor.parameters(), c.actor_lr)
         self.critic_opt = optimizer(self.behavior.critic.parameters(), c.critic_lr)
-        self.base_lrs = {
-            "model_opt": c.model_lr,
-            "actor_opt": c.actor_lr,
-            "critic_opt": c.critic_lr,
-        }
+        self.optimizers = (self.model_opt, self.actor_opt, self.critic_opt)
+        for group in (g for opt in self.optimizers for g in opt.param_groups):
+            group["initial_lr"] = group["lr"]  # the warm-up's target (saved with the optimiser)
         self.updates = 0  # completed train_step calls (the warm-up's clock)
         self.num_envs = num_envs
         self.actor = self.recurrent_actor(num_envs)
@@ -149,9 +147,8 @@ class Dreamer:
             torch.compiler.cudagraph_mark_step_begin()  # the previous update's outputs are done
         if self.config.warmup:
             factor = warmup_factor(self.updates, self.config.warmup)
-            for name, lr in self.base_lrs.items():
-                for group in getattr(self, name).param_groups:
-                    group["lr"] = lr * factor
+            for group in (g for opt in self.optimizers for g in opt.param_groups):
+                group["lr"] = group.setdefault("initial_lr", group["lr"]) * factor
         posts, metrics = self.update_world_model(batch)
         metrics.update(self.update_behavior(*self.behavior_inputs(batch, posts)))
         self.updates += 1

@@ -76,13 +76,11 @@ class LaProp(torch.optim.Optimizer):
 def _adaptive_clip(params, grads, ratio: float, floor: float) -> list[torch.Tensor]:
     """Each gradient scaled down to at most `ratio` times its parameter's norm (at least
     `floor`): new tensors, the .grad fields left alone."""
-    grad_norms = torch._foreach_norm(grads)
-    param_norms = torch._foreach_norm(params)
-    out = []
-    for g, gn, pn in zip(grads, grad_norms, param_norms, strict=True):
-        limit = ratio * torch.clamp(pn, min=floor)
-        out.append(g * torch.clamp(limit / torch.clamp(gn, min=1e-30), max=1.0))
-    return out
+    grad_norms = torch.stack(torch._foreach_norm(grads))
+    param_norms = torch.stack(torch._foreach_norm(params))
+    limit = ratio * torch.clamp(param_norms, min=floor)
+    scale = torch.clamp(limit / torch.clamp(grad_norms, min=1e-30), max=1.0)
+    return torch._foreach_mul(grads, list(scale.unbind()))
 
 
 def warmup_factor(update: int, warmup: int) -> float:
