@@ -31,6 +31,9 @@ class PPOConfig:
     # treat the env's terminations as time limits (bootstrap from the last observation's value):
     # with every navigation reward negative, a true terminal makes crashing the best return
     bootstrap_terminations: bool = False
+    # the minibatch loss and its gradient compiled by torch.compile (inductor on the CPU), Adam
+    # fused, metrics kept as tensors and read once per update
+    compile: bool = False
 
     def __post_init__(self):
         for name in ("rollout_steps", "epochs", "minibatches"):

@@ -44,7 +44,15 @@ class PPO:
         self.obs_dim, self.action_dim, self.num_envs = obs_dim, action_dim, num_envs
         self.device = torch.device(device)
         self.model = ActorCritic(obs_dim, action_dim, cfg.hidden, cfg.init_log_std).to(self.device)
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, eps=1e-5)
+        # compiled: fused Adam (one kernel over all parameters) and the minibatch loss as one
+        # graph forward and backward, its batch size symbolic (the valid rows vary per rollout)
+        adam = {"fused": True} if cfg.compile else {}
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=cfg.lr, eps=1e-5, **adam)
+        self.minibatch_loss = (
+            torch.compile(self._minibatch_loss, dynamic=True)
+            if cfg.compile
+            else self._minibatch_loss
+        )
         self.obs_norm = RunningMeanStd((obs_dim,), clip=cfg.obs_clip)
         self.reward_scaler = ReturnScaler(num_envs, cfg.gamma)
         self.rollout = Rollout(cfg.rollout_steps, num_envs, obs_dim, action_dim, self.device)
@@ -117,7 +125,7 @@ class PPO:
             "advantages": advantages.flatten(),
             "returns": returns.flatten(),
         }
-        sums: dict[str, float] = {}
+        sums: dict[str, torch.Tensor] = {}
         count = 0
         size = max(1, math.ceil(len(index) / cfg.minibatches))
         stop = False
@@ -127,15 +135,17 @@ class PPO:
                 batch = {k: v[order[start : start + size].to(self.device)] for k, v in flat.items()}
                 metrics = self._minibatch_step(batch)
                 for key, value in metrics.items():
-                    sums[key] = sums.get(key, 0.0) + value
+                    sums[key] = sums[key] + value if key in sums else value
                 count += 1
-                if cfg.target_kl and metrics["ppo/approx_kl"] > cfg.target_kl:
+                if cfg.target_kl and float(metrics["ppo/approx_kl"]) > cfg.target_kl:
                     stop = True
                     break
             if stop:
                 break
         self.updates += 1
-        out = {key: value / max(count, 1) for key, value in sums.items()}
+        keys = list(sums)
+        means = (torch.stack([sums[k] for k in keys]) / max(count, 1)).tolist()  # one read
+        out = dict(zip(keys, means, strict=True))
         explained = 1.0 - (returns - rollout.values)[rollout.valid].var() / returns[
             rollout.valid
         ].var().clamp(min=1e-8)
@@ -149,10 +159,12 @@ class PPO:
         )
         return out
 
-    def _minibatch_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    def _minibatch_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        """One minibatch (each entry [B, ...]) -> the loss to minimise and its metrics (0-dim
+        tensors, `ppo/` names). Compiled as one graph with `compile`."""
         cfg = self.config
         advantages = batch["advantages"]
-        if cfg.normalise_advantages and advantages.numel() > 1:
+        if cfg.normalise_advantages and advantages.numel() > 1:  # one sample has no std
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         dist = self.model.policy(batch["obs"])
         loss = ppo_loss(
@@ -168,14 +180,21 @@ class PPO:
             value_coef=cfg.value_coef,
             entropy_coef=cfg.entropy_coef,
         )
+        return loss.total, loss.metrics()
+
+    def _minibatch_step(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """One Adam step on a minibatch; its metrics as 0-dim tensors (no host read)."""
+        cfg = self.config
+        total, metrics = self.minibatch_loss(batch)
         self.optimizer.zero_grad(set_to_none=True)
-        loss.total.backward()
+        total.backward()
+        params = list(self.model.parameters())
         if cfg.max_grad_norm:
-            norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.max_grad_norm)
+            norm = torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm, foreach=True)
         else:
-            norm = torch.nn.utils.get_total_norm([p.grad for p in self.model.parameters()])
+            norm = torch.nn.utils.get_total_norm([p.grad for p in params], foreach=True)
         self.optimizer.step()
-        return {**loss.metrics(), "ppo/grad_norm": float(norm)}
+        return {**metrics, "ppo/grad_norm": norm.detach()}
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:

@@ -19,9 +19,10 @@ class PPOLoss:
     approx_kl: torch.Tensor  # mean (ratio - 1) - log ratio (Schulman's k3 estimator, >= 0)
     clip_fraction: torch.Tensor  # of the samples with |ratio - 1| > clip
 
-    def metrics(self, prefix: str = "ppo/") -> dict[str, float]:
+    def metrics(self, prefix: str = "ppo/") -> dict[str, torch.Tensor]:
+        """Each part as a detached 0-dim tensor (read from the device by the caller, once)."""
         return {
-            f"{prefix}{name}": float(getattr(self, name).detach())
+            f"{prefix}{name}": getattr(self, name).detach()
             for name in ("total", "policy", "value", "entropy", "approx_kl", "clip_fraction")
         }
 
