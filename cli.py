@@ -217,6 +217,38 @@ def eval_command(
         typer.echo(f"results: {out}")
 
 
+@app.command("export")
+def export_command(
+    checkpoint: Path = typer.Option(..., help=CHECKPOINT_HELP),
+    out: Path = typer.Option(..., help="the file to write (e.g. policy.onnx)"),
+    format_: str = typer.Option(
+        "onnx", "--format", help="onnx (needs pip install 'aerialpush[export]') | torchscript"
+    ),
+    select: str = typer.Option("latest", help=SELECT_HELP),
+) -> None:
+    """Write a trained agent's greedy acting step as an ONNX or TorchScript file for a controller:
+    the raw observation in, the action out (DreamerV3: its recurrent state in and out too).
+    Inputs, outputs and an example loop: docs/deploy.md."""
+    from aerialpush.evaluation.first_goal import resolve_checkpoint
+    from aerialpush.export.writer import check_format, export_policy, require_onnx
+
+    try:
+        check_format(format_)
+        if format_ == "onnx":
+            require_onnx()  # before any screening of --select first-goal
+        checkpoint = resolve_checkpoint(checkpoint, select, typer.echo)
+        result = export_policy(checkpoint, out, format_)
+    except ValueError as e:
+        _fail(str(e))
+    typer.echo(
+        f"{result.algo} policy of {checkpoint} ({result.env_steps} env steps) -> {result.path} "
+        f"({result.format}; matches the agent to {result.max_error:.1e})"
+    )
+    for kind, shapes in (("in", result.input_shapes), ("out", result.output_shapes)):
+        for name, shape in shapes.items():
+            typer.echo(f"  {kind:<3} {name:<12} [{', '.join(str(d) for d in shape)}]")
+
+
 @app.command()
 def sweep(
     friction: str = typer.Option("0.2:0.6:0.1", help="lo:hi:step (inclusive) or a comma list"),
