@@ -222,7 +222,7 @@ def export_command(
     checkpoint: Path = typer.Option(..., help=CHECKPOINT_HELP),
     out: Path = typer.Option(..., help="the file to write (e.g. policy.onnx)"),
     format_: str = typer.Option(
-        "onnx", "--format", help="onnx (needs pip install 'aerialpush[export]') | torchscript"
+        "onnx", "--format", help="onnx (needs the export extra: onnx, onnxruntime) | torchscript"
     ),
     select: str = typer.Option("latest", help=SELECT_HELP),
 ) -> None:

@@ -80,7 +80,8 @@ def tracing_context():
 
 
 class PPOStep(nn.Module):
-    """state [N, D] float32 (raw) -> action [N, A] in [-1, 1]: the learner's greedy `act`."""
+    """state [N, D] float32 (raw) -> action [N, A] in [-1, 1]: the learner's greedy `act`, in
+    float32."""
 
     def __init__(self, learner: PPO):
         super().__init__()
@@ -88,7 +89,8 @@ class PPOStep(nn.Module):
         self.learner = learner
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
-        return self.learner.act({INPUT_KEY: state}, explore=False)
+        with float32_acting(self.learner):
+            return self.learner.act({INPUT_KEY: state}, explore=False)
 
 
 class GivenUniforms:
@@ -125,8 +127,26 @@ class DreamerStep(nn.Module):
         # the actor's per-env state, given; `logits` is carried by the RSSM but never read
         actor.state = {"deter": deter, "stoch": stoch, "logits": torch.zeros_like(stoch)}
         actor.prev_action = prev_action
-        action = actor.act(obs, explore=False)
+        with float32_acting(self.agent):
+            action = actor.act(obs, explore=False)
         return action, actor.state["deter"], actor.state["stoch"]
+
+
+@contextlib.contextmanager
+def float32_acting(agent):
+    """The agent (a Dreamer or a PPO learner) acts without its mixed-precision context (its
+    `autocast()`, bf16 runs) for the duration: an exported graph is float32 throughout. The
+    agent is restored afterwards."""
+    had_own = "autocast" in vars(agent)
+    previous = vars(agent).get("autocast")
+    agent.autocast = contextlib.nullcontext
+    try:
+        yield
+    finally:
+        if had_own:
+            agent.autocast = previous
+        else:
+            del agent.autocast
 
 
 def ppo_graph(learner: PPO, metadata: dict) -> PolicyGraph:
@@ -145,7 +165,6 @@ def ppo_graph(learner: PPO, metadata: dict) -> PolicyGraph:
 
 def dreamer_graph(agent: Dreamer, obs_space: dict, metadata: dict) -> PolicyGraph:
     """The graph of a Dreamer agent's greedy acting step, the recurrent state explicit."""
-    agent.autocast = contextlib.nullcontext  # float32 (this loaded copy only)
     rssm = agent.world_model.rssm.config
     a = agent.action_dim
     obs_keys = tuple(agent.world_model.input_keys)
