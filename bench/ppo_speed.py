@@ -68,14 +68,18 @@ def measure(case: str, rollouts: int) -> dict:
     updates = trainer.counters.updates - start_updates
     parts["other"] = elapsed - sum(parts.values())
 
-    # FLOPs of one update (forward and backward of every minibatch), eager, on a copy
+    # FLOPs of one update (forward and backward of every minibatch), eager, on a copy: the
+    # class's own methods, not the timing wrappers on the original
     import copy
 
+    from aerialpush.ppo.learner import PPO
+
+    fractions = {k: round(v / elapsed, 4) for k, v in parts.items()}
     twin = copy.deepcopy(learner)
     twin.minibatch_loss = twin._minibatch_loss
     twin.rollout.position = twin.rollout.steps  # a full rollout's shape (its values are stale)
     with FlopCounterMode(display=False) as counter:
-        twin.update(torch.zeros(env.num_envs))
+        PPO.update(twin, torch.zeros(env.num_envs))
     flops = float(counter.get_total_flops())
     update_s = parts["update"] / max(updates, 1)
     return {
@@ -90,7 +94,7 @@ def measure(case: str, rollouts: int) -> dict:
         "update_s": update_s,
         "env_step_s": parts["env_step"] / (rollouts * config.ppo.rollout_steps),
         "train_env_steps_per_s": (trainer.counters.env_steps - start_steps) / elapsed,
-        "loop_fractions": {k: round(v / elapsed, 4) for k, v in parts.items()},
+        "loop_fractions": fractions,
         "update_gflop": flops / 1e9,
         "update_gflop_per_s": flops / 1e9 / update_s if updates else None,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

@@ -32,6 +32,7 @@ MAY_IMPORT = {
     "task": {GROUND, "kernels", "sim"},  # the task's own kernels (kernels/task_logic.py)
     "identify": {GROUND, "sim", "diff"},
     "runs": {GROUND, "agent", "ppo"},
+    "export": {GROUND, "runs", "agent", "ppo"},  # a trained policy as a file for a vehicle
     "evaluation": {GROUND, "sim", "task", "runs", "agent", "ppo"},
     "training": {GROUND, "sim", "task", "runs", "agent", "ppo", "evaluation"},
     "cluster": {GROUND, "sim", "task", "runs", "agent", "ppo", "evaluation", "training"},

@@ -39,11 +39,11 @@ class ActorCritic(nn.Module):
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
 
     def policy(self, obs: torch.Tensor) -> Normal:
-        mean = self.actor(obs)
+        mean = self.actor(obs).float()  # float32 under a bfloat16 autocast too
         return Normal(mean, self.log_std.expand_as(mean).exp())
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.critic(obs).squeeze(-1)
+        return self.critic(obs).squeeze(-1).float()
 
     @staticmethod
     def env_action(raw_action: torch.Tensor) -> torch.Tensor:

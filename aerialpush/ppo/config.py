@@ -34,6 +34,10 @@ class PPOConfig:
     # the minibatch loss and its gradient compiled by torch.compile (inductor on the CPU), Adam
     # fused, metrics kept as tensors and read once per update
     compile: bool = False
+    # "bf16": the networks' forward passes under bfloat16 autocast (matrix products in bfloat16,
+    # accumulated in float32; the means, values, log-probabilities and losses in float32), when
+    # acting and in the update alike, so that a rollout's log-probabilities are the update's own
+    precision: str = "fp32"
 
     def __post_init__(self):
         for name in ("rollout_steps", "epochs", "minibatches"):
@@ -45,6 +49,10 @@ class PPOConfig:
             raise ValueError("gamma and lam must be in [0, 1]")
         if self.value_clip < 0 or self.max_grad_norm < 0 or self.target_kl < 0 or self.lr <= 0:
             raise ValueError("value_clip, max_grad_norm and target_kl must be >= 0, lr > 0")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if not isinstance(self.compile, bool):
+            raise ValueError(f"compile must be true or false, got {self.compile!r}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(
                 f"hidden must be a non-empty tuple of positive sizes, got {self.hidden!r}"

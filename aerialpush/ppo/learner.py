@@ -61,6 +61,12 @@ class PPO:
         self.last_metrics: dict[str, float] = {}
 
     # ------------------------------------------------------------------ acting
+    def autocast(self):
+        """The mixed-precision context of the networks' forward passes (PPOConfig.precision)."""
+        return torch.autocast(
+            self.device.type, dtype=torch.bfloat16, enabled=self.config.precision == "bf16"
+        )
+
     def normalise(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """obs[`state`] [N, D] -> normalised float32 [N, D] on the learner's device."""
         state = obs[INPUT_KEY].to(self.device)
@@ -70,7 +76,8 @@ class PPO:
     def act(self, obs: dict[str, torch.Tensor], explore: bool = False) -> torch.Tensor:
         """Actions [N, A] in [-1, 1] (CPU): the policy's mean, or a sample with explore. Leaves
         the statistics and the rollout alone (evaluation, rendering)."""
-        dist = self.model.policy(self.normalise(obs))
+        with self.autocast():
+            dist = self.model.policy(self.normalise(obs))
         raw = dist.sample() if explore else dist.mean
         return ActorCritic.env_action(raw).cpu()
 
@@ -97,14 +104,16 @@ class PPO:
             self.reward_scaler.update(reward, is_first)
             reward = self.reward_scaler.scale(reward)
         state = self.normalise(obs)
-        value = self.model.value(state)
+        with self.autocast():
+            value = self.model.value(state)
         if self.rollout.position > 0:
             self.rollout.add_outcome(reward, is_last, is_terminal)
         if self.rollout.full:
             with torch.enable_grad():
                 self.last_metrics = self.update(value)
             self.rollout.clear()
-        dist = self.model.policy(state)
+        with self.autocast():
+            dist = self.model.policy(state)
         raw_action = dist.sample()
         self.rollout.add(state, raw_action, dist.log_prob(raw_action).sum(-1), value, is_last)
         return ActorCritic.env_action(raw_action).cpu()
@@ -166,12 +175,14 @@ class PPO:
         advantages = batch["advantages"]
         if cfg.normalise_advantages and advantages.numel() > 1:  # one sample has no std
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        dist = self.model.policy(batch["obs"])
+        with self.autocast():
+            dist = self.model.policy(batch["obs"])
+            values = self.model.value(batch["obs"])
         loss = ppo_loss(
             log_prob=dist.log_prob(batch["raw_actions"]).sum(-1),
             old_log_prob=batch["log_probs"],
             advantages=advantages,
-            values=self.model.value(batch["obs"]),
+            values=values,
             old_values=batch["values"],
             returns=batch["returns"],
             entropy=dist.entropy().sum(-1),
@@ -229,6 +240,7 @@ class PPOActor:
     def act(self, obs: dict[str, torch.Tensor], explore: bool = False) -> torch.Tensor:
         if not explore or self.noise is None:
             return self.learner.act(obs, explore)
-        dist = self.learner.model.policy(self.learner.normalise(obs))
+        with self.learner.autocast():
+            dist = self.learner.model.policy(self.learner.normalise(obs))
         eps = self.noise.normal(dist.mean.shape[1:]).to(dist.mean)
         return ActorCritic.env_action(dist.mean + dist.stddev * eps).cpu()
