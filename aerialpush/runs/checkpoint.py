@@ -56,6 +56,8 @@ def load_checkpoint(path: Path, map_location: str = "cpu") -> dict:
         path = path / LATEST
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; say so, not torch's page
+        raise CheckpointError(f"{str(path)!r} is not a readable checkpoint (not a torch archive)")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as e:
