@@ -2,7 +2,7 @@
 depth kernels (`render_depth`, `render_self_view`). `shaded.py` draws colour images with the same
 caster. Camera frame: x the optical axis, y left, z up."""
 
-from . import raycast
+from . import body_params, raycast
 from .backend import ti
 from .bodies import OBJECT, VEHICLE
 from .constants import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE
@@ -38,7 +38,7 @@ def cast(world: ti.template(), i_b, ray_camera: vec3, include_vehicle):
     if t_table < t:
         t, hit = t_table, HIT_TABLE
     origin_o = world.object_camera_origin[i_b]
-    half_o = ti.Vector(world.p.object_half)
+    half_o = body_params.object_half(world, i_b)
     direction_o = world.object_from_camera[i_b] @ ray_camera
     if raycast.ray_meets_sphere(origin_o, direction_o, vec3(0.0), half_o.norm()):
         t_obj = raycast.ray_box_local(origin_o, raycast.inverse_direction(direction_o), half_o)

@@ -14,6 +14,7 @@ dot products and vector updates only.
 """
 
 from . import bodies as bd
+from . import body_params
 from . import contact_laws as law
 from .backend import params_arg, ti
 from .geometry import mat3, vec3
@@ -24,13 +25,14 @@ from .params import SolverParams
 class ContactSet:
     """Contact storage for N envs: up to max_points points in up to max_manifolds manifolds each.
 
-    inv_masses: (1/m) of the two dynamic bodies (kg^-1); body index -1 is static.
+    world: the World whose bodies these are (body_params.inv_mass gives each env's 1/m of its
+    two dynamic bodies); body index -1 is static.
     """
 
-    def __init__(self, num_envs: int, max_points: int, max_manifolds: int, inv_masses: tuple):
+    def __init__(self, num_envs: int, max_points: int, max_manifolds: int, world):
         self.max_points = max_points
         self.max_manifolds = max_manifolds
-        self.inv_masses = tuple(float(v) for v in inv_masses)
+        self.world = world
         self.num_points = ti.field(ti.i32, shape=num_envs)
         self.num_manifolds = ti.field(ti.i32, shape=num_envs)
         self.point = ti.Struct.field(
@@ -105,12 +107,12 @@ class ContactSet:
             self.num_manifolds[i_b] = slot + 1
 
     @ti.func
-    def _inv_mass(self, body):
+    def _inv_mass(self, i_b, body):
         inv = 0.0
         if body == bd.VEHICLE:
-            inv = self.inv_masses[bd.VEHICLE]
+            inv = body_params.inv_mass(self.world, i_b, bd.VEHICLE)
         elif body == bd.OBJECT:
-            inv = self.inv_masses[bd.OBJECT]
+            inv = body_params.inv_mass(self.world, i_b, bd.OBJECT)
         return inv
 
     @ti.func
@@ -128,7 +130,7 @@ class ContactSet:
     def _prepare(self, i_b, bodies, solver: params_arg(SolverParams)):
         for j in range(self.num_manifolds[i_b]):
             m = self.manifold[i_b, j]
-            inv_mass_sum = self._inv_mass(m.a) + self._inv_mass(m.b)
+            inv_mass_sum = self._inv_mass(i_b, m.a) + self._inv_mass(i_b, m.b)
             centre = vec3(0.0, 0.0, 0.0)
             for k in range(m.start, m.start + m.count):
                 pt = self.point[i_b, k]
@@ -185,7 +187,7 @@ class ContactSet:
             for j in range(self.num_manifolds[i_b]):
                 m = self.manifold[i_b, j]
                 a, b = m.a, m.b
-                im_a, im_b = self._inv_mass(a), self._inv_mass(b)
+                im_a, im_b = self._inv_mass(i_b, a), self._inv_mass(i_b, b)
                 total = 0.0
                 for k in range(m.start, m.start + m.count):
                     pt = self.point[i_b, k]

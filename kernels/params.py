@@ -88,6 +88,10 @@ class WorldParams:
     mu_object_static: float
     # time step and contact solver
     solver: SolverParams
+    # False: the masses, inertias, object size, motor lag and thrust scale above are compile-time
+    # constants in every env. True: each env's are read from per-env fields (body_params.py),
+    # which start at the values above and change without recompiling.
+    per_env_bodies: bool = False
 
     def room_planes(self) -> tuple[tuple[float, float, float, float], ...]:
         """The room's NUM_PLANES planes (nx, ny, nz, d), n.x + d >= 0 inside: floor, the walls

@@ -51,12 +51,14 @@ def lee_velocity_control(
     mass,
     gravity,
     inertia: vec3,
+    inertia_scale,
     gains: params_arg(ControllerGains),
 ):
     """Geometric velocity controller on SE(3) (Lee et al.; Aerial Gym's velocity controller).
 
     vel, vel_des in W (m/s); omega_body in B (rad/s); yaw_rate_des (rad/s); mass (kg), gravity
-    (m/s^2) and the principal inertia (kg m^2) of the vehicle; gains: a params.ControllerGains.
+    (m/s^2) and the principal inertia (kg m^2, inertia_scale times `inertia`) of the vehicle;
+    gains: a params.ControllerGains.
     The desired acceleration k_vel (v_d - v) plus gravity gives the force F = m (a_d + g e3),
     whose tilt is limited; the collective thrust is F . b3 and the desired attitude has
     b3_d = F / |F| and the current heading.
@@ -89,7 +91,8 @@ def lee_velocity_control(
     err_rot = 0.5 * vee(mat_t_mat(rot_des, rot) - mat_t_mat(rot, rot_des))
     omega_des = mat_vec(mat_t_mat(rot, rot_des), vec3(0.0, 0.0, yaw_rate_des))
     err_omega = omega_body - omega_des
-    torque = -k_rot * err_rot - k_omega * err_omega + cross3(omega_body, inertia * omega_body)
+    gyroscopic = cross3(omega_body, inertia * omega_body)
+    torque = -k_rot * err_rot - k_omega * err_omega + inertia_scale * gyroscopic
     return thrust, torque
 
 

@@ -6,7 +6,7 @@ feet (spheres). Half-spaces: floor, four walls, ceiling. Each pair list is walke
 so that every collision routine is compiled once.
 """
 
-from . import collide
+from . import body_params, collide
 from .backend import ti
 from .bodies import OBJECT, STATIC, VEHICLE
 from .constants import (
@@ -25,15 +25,16 @@ from .geometry import dot3, mat3, mat_t_vec, mat_vec, norm3, vec3
 
 
 @ti.func
-def box(world: ti.template(), bodies, which):
-    """Box `which` (BOX_TABLE, BOX_OBJECT or BOX_CAGE) in W: (centre, rotation, half extents)."""
+def box(world: ti.template(), i_b, bodies, which):
+    """Box `which` (BOX_TABLE, BOX_OBJECT or BOX_CAGE) of env i_b in W: (centre, rotation, half
+    extents)."""
     centre = ti.Vector(world.table_centre)
     rot = ti.Matrix.identity(float, 3)
     half = ti.Vector(world.p.table_half)
     if which == BOX_OBJECT:
         centre = bodies.object.pos
         rot = bodies.object.rot
-        half = ti.Vector(world.p.object_half)
+        half = body_params.object_half(world, i_b)
     elif which == BOX_CAGE:
         centre = bodies.vehicle.pos
         rot = bodies.vehicle.rot
@@ -84,15 +85,15 @@ def collide_env(world: ti.template(), i_b, bodies):
     for pair in range(3):
         first = BOX_OBJECT if pair == 0 else BOX_CAGE
         second = BOX_OBJECT if pair == 1 else BOX_TABLE
-        c1, r1, h1 = box(world, bodies, first)
-        c2, r2, h2 = box(world, bodies, second)
+        c1, r1, h1 = box(world, i_b, bodies, first)
+        c2, r2, h2 = box(world, i_b, bodies, second)
         if box_gap(c1, h1, c2, r2, h2) < margin:
             n, pts, nrm, dep = collide.box_box(c1, r1, h1, c2, r2, h2, margin)
             a, b, mu, flag = pair_rule(world, i_b, second, first == BOX_CAGE)
             world.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
     # vehicle capsules (arm, feet) vs the object and the table
     for target in range(BOX_TABLE, BOX_OBJECT + 1):
-        c2, r2, h2 = box(world, bodies, target)
+        c2, r2, h2 = box(world, i_b, bodies, target)
         if box_gap(pos_v, vec3(world.vehicle_half_bound), c2, r2, h2) < margin:
             for cap in range(n_caps):
                 cap_a, cap_b, radius = capsule(world, pos_v, rot_v, cap)
@@ -102,7 +103,7 @@ def collide_env(world: ti.template(), i_b, bodies):
                     a, b, mu, flag = pair_rule(world, i_b, target, True)
                     world.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
     # the object and the vehicle (cage corners, capsules) vs the floor, walls and ceiling
-    pos_o, rot_o, half_o = box(world, bodies, BOX_OBJECT)
+    pos_o, rot_o, half_o = box(world, i_b, bodies, BOX_OBJECT)
     object_radius = norm3(half_o)
     for k in range(NUM_PLANES):
         plane = world.planes[k]
@@ -112,7 +113,7 @@ def collide_env(world: ti.template(), i_b, bodies):
             a, b, mu, flag = pair_rule(world, i_b, ROOM, False)
             world.contacts.push(i_b, n, pts, nrm, dep, a, b, mu, flag)
         if dot3(normal, pos_v) - plane[3] < world.vehicle_radius + margin:
-            c1, r1, h1 = box(world, bodies, BOX_CAGE)
+            c1, r1, h1 = box(world, i_b, bodies, BOX_CAGE)
             a, b, mu, flag = pair_rule(world, i_b, ROOM, True)
             nv, pts_v, nrm_v, dep_v = collide.box_halfspace(c1, r1, h1, normal, plane[3], margin)
             world.contacts.push(i_b, nv, pts_v, nrm_v, dep_v, a, b, mu, flag)

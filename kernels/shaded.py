@@ -1,7 +1,7 @@
 """A shaded colour view of one env from any camera (for videos): the depth camera's ray caster,
 plus the surface normal and a colour per hit, Lambert shading and a floor checkerboard."""
 
-from . import camera
+from . import body_params, camera
 from .backend import ti
 from .bodies import OBJECT, VEHICLE
 from .constants import HIT_CAGE, HIT_CAPSULE, HIT_OBJECT, HIT_ROOM, HIT_TABLE
@@ -92,7 +92,10 @@ def render_shaded(
             colour = vec3(0.62, 0.45, 0.28)
         elif hit == HIT_OBJECT:
             normal = box_normal(
-                p, world.pos[env, OBJECT], world.rot[env, OBJECT], ti.Vector(world.p.object_half)
+                p,
+                world.pos[env, OBJECT],
+                world.rot[env, OBJECT],
+                body_params.object_half(world, env),
             )
             colour = vec3(0.95, 0.75, 0.15)
         elif hit == HIT_CAGE:

@@ -1,6 +1,8 @@
 """`World`: N independent copies of the scene in Taichi fields, their state I/O, and `advance`.
 
-Bodies per env: 0 = vehicle, 1 = object; the table, floor, walls and ceiling are static. One call of
+Bodies per env: 0 = vehicle, 1 = object; the table, floor, walls and ceiling are static. Their
+masses, inertias, the object's size, the motors' lag and the thrust scale are per env
+(`body_params`, body_params.py), the other numbers compile-time constants (`p`). One call of
 `advance` runs n substeps for every env (one thread per env, no atomics shared between envs, so a
 run is deterministic for the same inputs). Per substep: controller and motor lag, forces and
 gyroscopic terms (dynamics.py), contact generation (scene.py), sequential-impulse contact solve
@@ -12,6 +14,7 @@ import math
 from . import dynamics, scene
 from .backend import ti
 from .bodies import OBJECT, VEHICLE, Bodies, Body
+from .body_params import BodyParams
 from .constants import NUM_PLANES, NUM_TOUCH_FLAGS
 from .contact_solver import ContactSet
 from .geometry import mat3, vec3, vec4
@@ -35,11 +38,10 @@ class World:
         self.object_force = ti.Vector.field(3, float, shape=n)  # N, external, at the centre, in W
         self.mu_table = ti.field(float, shape=n)
         self.touch = ti.field(ti.i32, shape=(n, NUM_TOUCH_FLAGS))
+        # masses, inertias, the object's size, motor lag, thrust scale: per env, nominal at first
+        self.body_params = BodyParams(n, params)
         self.contacts = ContactSet(
-            n,
-            params.solver.max_contacts,
-            params.solver.max_contacts // 2,
-            (1.0 / params.vehicle_mass, 1.0 / params.object_mass),
+            n, params.solver.max_contacts, params.solver.max_contacts // 2, self
         )
         self.table_centre = (0.0, 0.0, params.table_half[2])
         self.num_capsules = 1 + len(params.feet)
@@ -62,7 +64,6 @@ class World:
             self.planes[k] = plane
         self.vehicle_radius = params.vehicle_radius()  # m, the vehicle's bounding sphere
         self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
-        self.motor_alpha = params.motor_alpha()
 
     # ------------------------------------------------------------------ state in and out
     @ti.kernel

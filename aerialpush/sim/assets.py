@@ -81,8 +81,8 @@ def allocation_matrix(vehicle: dict) -> np.ndarray:
     return alloc
 
 
-def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
-    """Everything the kernels are compiled with."""
+def world_params(assets: SceneAssets, sim: SimConfig, per_env_bodies: bool = False) -> WorldParams:
+    """Everything the kernels are compiled with; per_env_bodies: see WorldParams."""
     s, v = assets.scene, assets.vehicle
     alloc = allocation_matrix(v)
     half_edge = s["object"]["edge"] / 2
@@ -149,4 +149,5 @@ def world_params(assets: SceneAssets, sim: SimConfig) -> WorldParams:
             contact_margin=sim.contact_margin,
             max_contacts=sim.max_contacts,
         ),
+        per_env_bodies=per_env_bodies,
     )

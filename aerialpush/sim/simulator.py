@@ -17,6 +17,7 @@ quaternions are (w, x, y, z) and rotate body to world.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -30,6 +31,12 @@ from aerialpush.kernels import constants as kc
 from aerialpush.kernels.shaded import render_shaded
 from aerialpush.sim.assets import SceneAssets, load_assets, world_params
 from aerialpush.sim.body_views import BODY_FIELDS, BODY_NAMES, BodyViews, body_index, field_columns
+from aerialpush.sim.physical_params import (
+    PHYSICAL_PARAMS,
+    checked_physical_value,
+    nominal_physical_params,
+    pack_body_params,
+)
 from aerialpush.sim.runtime import init_taichi, torch_dtype
 from aerialpush.sim.world_pool import lease_world
 
@@ -72,10 +79,19 @@ class Simulator:
         num_envs: number of worlds N (>= 1).
         sim: physics and backend settings (substep, solver, arch, precision).
         assets: scene and vehicle parameters; default: the packaged `assets/`.
+        per_env_bodies: compile the kernels with per-env physical parameters
+            (`set_physical_params`) from the start. Without it the masses, inertias, object size,
+            motor lag and thrust scale are compile-time constants, and the first call of
+            `set_physical_params` with other values compiles a world that reads them per env
+            (once per process and size), carrying the state over.
     """
 
     def __init__(
-        self, num_envs: int, sim: SimConfig | None = None, assets: SceneAssets | None = None
+        self,
+        num_envs: int,
+        sim: SimConfig | None = None,
+        assets: SceneAssets | None = None,
+        per_env_bodies: bool = False,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -91,7 +107,7 @@ class Simulator:
         )
         self.dtype = torch_dtype(self.sim_config.precision)
         self.num_envs = num_envs
-        self.params = world_params(self.assets, self.sim_config)
+        self.params = world_params(self.assets, self.sim_config, bool(per_env_bodies))
         self.world = lease_world(self, num_envs, self.params)  # compiled once per process
         n, opts = num_envs, dict(device=self.device, dtype=self.dtype)
         self._state = torch.zeros(n, 2, kc.STATE_WIDTH, **opts)
@@ -99,6 +115,12 @@ class Simulator:
         self._thrust = torch.zeros(n, 4, **opts)
         self._touch = torch.zeros(n, kc.NUM_TOUCH_FLAGS, device=self.device, dtype=torch.int32)
         self._mu = torch.full((n,), 0.5, **opts)
+        # per-env physical parameters (PHYSICAL_PARAMS), float64, nominal until set
+        self._nominal = nominal_physical_params(self.params)
+        self._physical = {
+            name: torch.full((n,), value, device=self.device, dtype=torch.float64)
+            for name, value in self._nominal.items()
+        }
         self._object_force = torch.zeros(n, 3, **opts)
         self._command = torch.zeros(n, 4, **opts)
         self._no_camera_pose = torch.zeros(n, 7, **opts)  # unused with the vehicle camera
@@ -106,8 +128,9 @@ class Simulator:
         self._images: dict[tuple, torch.Tensor] = {}  # render_rgb's output buffers
         self._mode = kc.MODE_VELOCITY
         self._fresh = False
-        self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4
+        self.hover_thrust = self.params.vehicle_mass * self.params.gravity / 4  # N, nominal
         self._upload_env_params()
+        self._upload_physical_params(torch.ones(n, dtype=torch.bool, device=self.device))
         self.reset()
 
     # ------------------------------------------------------------------ properties
@@ -122,15 +145,24 @@ class Simulator:
 
     # ------------------------------------------------------------------ state
     def reset(self, mask: torch.Tensor | None = None) -> None:
-        """Put the vehicle and the object at their start poses, at rest, rotors at hover thrust."""
+        """Put the vehicle and the object at their start poses, at rest, rotors at hover thrust.
+
+        Per env: the object rests on the table at its own edge's half height, the vehicle is
+        raised or lowered by as much (its arm stays at the object's mid-height), and each rotor
+        holds the thrust that balances the env's vehicle mass (m g / (4 thrust_scale))."""
         state = self.raw_state().clone()
-        start = self.start_state()
-        state[:] = start
-        thrust = torch.full_like(self._thrust, self.hover_thrust)
+        state[:] = self.start_state()
+        lift = (self._physical["object_edge"] - self._nominal["object_edge"]) / 2.0
+        lift = lift.to(self.dtype)
+        state[:, body_index("object"), 2] += lift
+        state[:, body_index("vehicle"), 2] += lift
+        physical = self._physical
+        hover = physical["vehicle_mass"] * self.params.gravity / 4 / physical["thrust_scale"]
+        thrust = hover.to(self.dtype)[:, None].expand_as(self._thrust).contiguous()
         self._write(state, thrust, mask)
 
     def start_state(self) -> torch.Tensor:
-        """The [2, 13] start state (vehicle, object) from the assets."""
+        """The [2, 13] start state (vehicle, object) from the assets (the nominal object's)."""
         s = torch.zeros(2, kc.STATE_WIDTH, device=self.device, dtype=self.dtype)
         start = BodyViews.of(s)
         start.vehicle.pos[:] = torch.tensor(self.assets.vehicle_start)
@@ -198,8 +230,9 @@ class Simulator:
 
     def state_dict(self) -> dict[str, torch.Tensor | int]:
         """Everything the next step depends on, copied: the bodies [N, 2, 13], rotor thrusts
-        [N, 4], contact flags [N, 5], friction [N], the external object force [N, 3] and the
-        current command [N, 4] with its mode. `load_state_dict` restores it bit for bit."""
+        [N, 4], contact flags [N, 5], friction [N], the external object force [N, 3], the
+        physical parameters (`physical_params()`) and the current command [N, 4] with its mode.
+        `load_state_dict` restores it bit for bit."""
         self._refresh()
         return {
             "bodies": self._state.clone(),
@@ -207,6 +240,7 @@ class Simulator:
             "touch": self._touch.clone(),
             "friction": self._mu.clone(),
             "object_force": self._object_force.clone(),
+            "physical": self.physical_params(),
             "command": self._command.clone(),
             "command_mode": int(self._mode),
         }
@@ -232,6 +266,8 @@ class Simulator:
         self._mu = on_device("friction", self._mu)
         self._object_force = on_device("object_force", self._object_force)
         self._upload_env_params()
+        saved = state.get("physical", self._nominal)  # nominal in states saved before it existed
+        self.set_physical_params(**saved)
         self._command = on_device("command", self._command)
         self._mode = int(state["command_mode"])
 
@@ -293,6 +329,60 @@ class Simulator:
 
     def _upload_env_params(self) -> None:
         self.world.set_env_params(self._mu.contiguous(), self._object_force.contiguous())
+
+    def set_physical_params(self, mask: torch.Tensor | None = None, **values) -> None:
+        """Per-env physical parameters, e.g. `set_physical_params(object_mass=0.8)`.
+
+        Keys (PHYSICAL_PARAMS): object_mass (kg; the inertia scales with it), object_edge (m, the
+        cube's edge: its collision box, its rendered box and its inertia (a solid cube) at once,
+        and its start height at the next reset), vehicle_mass (kg; its inertia scales with it,
+        the controller is given it), thrust_scale (the rotors produce this times their thrust
+        state: 0.9 is 10 % less thrust than the controller commands; it does not know it),
+        motor_time_constant (s, the motors' first-order lag). Each value is a float or [N],
+        finite and > 0; `mask` [N] bool limits the change to some envs. They act from the next
+        step on (no recompilation); every value is checked before anything changes.
+        """
+        mask = (
+            torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+            if mask is None
+            else self.env_mask(mask)
+        )
+        new = {name: value.clone() for name, value in self._physical.items()}
+        for name, value in values.items():
+            if name not in PHYSICAL_PARAMS:
+                raise ValueError(
+                    f"unknown physical parameter {name!r}; choose from {', '.join(PHYSICAL_PARAMS)}"
+                )
+            value = real_tensor(name, value, torch.float64, self.device)
+            value = checked_physical_value(name, per_env(name, value, self.num_envs, ()))
+            new[name] = torch.where(mask, value, new[name])
+        nominal = all(bool((new[k] == v).all()) for k, v in self._nominal.items())
+        if not nominal and not self.params.per_env_bodies:
+            self._lease_per_env_world()
+        self._physical = new
+        self._upload_physical_params(mask)
+
+    def _lease_per_env_world(self) -> None:
+        """Move to a world compiled with per-env bodies, with this one's state."""
+        self._refresh()
+        state, thrust, touch = self._state.clone(), self._thrust.clone(), self._touch.clone()
+        self.params = dataclasses.replace(self.params, per_env_bodies=True)
+        self.world = lease_world(self, self.num_envs, self.params)
+        self.world.load_state(state, thrust, touch)
+        self._fresh = False
+        self._self_views.clear()
+        self._upload_env_params()
+        self._upload_physical_params(
+            torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        )
+
+    def physical_params(self) -> dict[str, torch.Tensor]:
+        """Each env's physical parameters (PHYSICAL_PARAMS): name -> [N] float64, copies."""
+        return {name: value.clone() for name, value in self._physical.items()}
+
+    def _upload_physical_params(self, mask: torch.Tensor) -> None:
+        rows = pack_body_params(self._physical, self.params, self.dtype)
+        self.world.body_params.load(rows.contiguous(), mask.to(torch.int32).contiguous())
 
     # ------------------------------------------------------------------ commands
     def command_action(self, action) -> None:

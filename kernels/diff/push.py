@@ -410,7 +410,7 @@ class PushRollout:
         """Env i_b's part of `forces`."""
         if ti.static(self.simulate_vehicle):
             v_vel, v_omega, thrust = dynamics.vehicle_forces(
-                self.p, self.motor_alpha, self.v_quat[t, i_b], self.v_vel[t, i_b],
+                self.p, self.motor_alpha, 1.0, 1.0, 1.0, self.v_quat[t, i_b], self.v_vel[t, i_b],
                 self.v_omega[t, i_b], self.thrust[t, i_b], self.command[t, i_b], mode,
             )  # fmt: skip
             self.thrust[t + 1, i_b] = thrust
@@ -421,9 +421,11 @@ class PushRollout:
             self.s_v_vel[t, 0, i_b] = self.v_vel[t, i_b]
             self.s_v_omega[t, 0, i_b] = self.v_omega[t, i_b]
         if ti.static(self.simulate_object):
+            mass = self.mass[i_b]
             o_vel, o_omega = dynamics.object_forces(
                 self.p, self.o_quat[t, i_b], self.o_vel[t, i_b], self.o_omega[t, i_b],
-                self.force[t, i_b], self.mass[i_b],
+                self.force[t, i_b], mass,
+                ti.Vector(self.p.object_inertia) * (mass / self.p.object_mass),
             )  # fmt: skip
             self.s_o_vel[t, 0, i_b] = o_vel
             self.s_o_omega[t, 0, i_b] = o_omega

@@ -17,6 +17,7 @@ import math
 from .. import dynamics, scene
 from ..backend import ti
 from ..bodies import Bodies, Body
+from ..body_params import BodyParams
 from ..constants import NUM_PLANES
 from ..geometry import mat3, vec3, vec4
 from ..params import WorldParams
@@ -49,7 +50,7 @@ class VehicleRollout:
         self.command = ti.Vector.field(4, float, shape=(s, n), needs_grad=True)
         self.object_force = ti.Vector.field(3, float, shape=n)  # read by the shared laws: zero
         self.touching = ti.field(ti.i32, shape=n)
-        self.motor_alpha = params.motor_alpha()
+        self.body_params = BodyParams(n, params)  # read by the shared laws: nominal
         self.vehicle_radius = params.vehicle_radius()  # m, the vehicle's bounding sphere
         self.vehicle_half_bound = self.vehicle_radius / math.sqrt(3.0)  # half-extent, same norm
         self.table_centre = (0.0, 0.0, params.table_half[2])
