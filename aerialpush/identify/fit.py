@@ -38,6 +38,11 @@ class IdentifyConfig:
     # the uncertainty's second pass: central differences over +- this many first-pass sigmas, a
     # secant across the small jumps that contact events put into the trajectory (0: one pass)
     secant_sigmas: float = 2.0
+    # after the descents, the loss at BATCH frictions over +- this fraction of the best one (the
+    # other parameters fixed): contact events split the loss into basins a few 1e-3 apart (at
+    # mu 0.6 the descents ended at 0.5962 with the noise-free truth's basin at 0.6000); where a
+    # scanned point is lower, the descents start again from the scan's points (0: no scan)
+    scan_width: float = 0.02
     # every descent's first inverse Hessian in log friction from the batch: the secant of the
     # gradient across the two starts that bracket the minimum (else a first step of max_step/10)
     bracket_start: bool = True
@@ -61,6 +66,8 @@ class IdentifyConfig:
             raise ValueError(f"yaw_tolerance must be > 0 rad, got {self.yaw_tolerance!r}")
         if not 0 < self.jacobian_step < 0.5:
             raise ValueError(f"jacobian_step must be in (0, 0.5), got {self.jacobian_step!r}")
+        if not 0 <= self.scan_width < 0.5:
+            raise ValueError(f"scan_width must be in [0, 0.5), got {self.scan_width!r}")
         if not 0 <= self.secant_sigmas <= 10:
             raise ValueError(f"secant_sigmas must be in [0, 10], got {self.secant_sigmas!r}")
         if self.mass_guess < 0 or self.yaw_length <= 0 or self.min_displacement < 0:
@@ -264,7 +271,23 @@ def identify(
     if config.fit_start_yaw:
         tolerance[-1] = config.yaw_tolerance / YAW_UNIT
     x, f = _batched_bfgs(evaluate, x, config, tolerance)
+    ends = x[:, 0].clone()  # each guess's descent's end, log friction
     best = int(torch.argmin(f))
+    if config.scan_width > 0:
+        scan = x[best].repeat(BATCH, 1)
+        scan[:, 0] += torch.log1p(
+            torch.linspace(-config.scan_width, config.scan_width, BATCH, dtype=x.dtype)
+        )
+        with torch.no_grad():
+            p = physical(scan)
+            f_scan, _predicted, unsupported = model.evaluate(p["friction"], p["mass"], p["yaw"])
+        f_scan = torch.where(unsupported, torch.full_like(f_scan, math.inf), f_scan)
+        rollouts += 1
+        if float(f_scan.min()) * 1e6 < float(f[best]):  # a lower basin: descend from the scan
+            x_scan, f_rescan = _batched_bfgs(evaluate, scan, config, tolerance)
+            if float(f_rescan.min()) < float(f[best]):
+                x, f = x_scan, f_rescan
+                best = int(torch.argmin(f))
     estimate = {k: float(v[best]) for k, v in physical(x).items()}
     estimate, sigma, noise, fitted, passes = _uncertainty(model, estimate, names, config)
     rollouts += passes
@@ -280,7 +303,7 @@ def identify(
         rollouts=rollouts,
         env_seconds=rollouts * BATCH * model.substeps * model.dt,
         guesses=tuple(
-            (float(g), float(torch.exp(e))) for g, e in zip(config.guesses, x[:, 0], strict=True)
+            (float(g), float(torch.exp(e))) for g, e in zip(config.guesses, ends, strict=True)
         ),
         fitted=fitted,
     )

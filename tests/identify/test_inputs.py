@@ -149,3 +149,18 @@ def test_identify_recovers_a_simulated_friction_and_start_yaw(tmp_path):
     assert 0 < result["friction_sigma"] < 0.005
     assert abs(result["start_yaw"]) < 0.01  # rad: fitted towards the true 0
     assert 0.0005 < result["noise_estimate"] < 0.0015  # m: the 1 mm noise, from the residuals
+
+
+@pytest.mark.slow
+def test_identify_finds_the_truths_basin_at_mu_0_6(tmp_path):
+    """Noise-free at mu 0.6, contact events split the loss into basins: the descents end at 0.5962
+    (loss 3.5e-3 mm^2) beside the truth's basin (0); the scan after them (`scan_width`) finds it.
+    In its own process, as above (float64)."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "fit.json"
+    cmd = [sys.executable, "-m", "aerialpush.cli", "identify", "--simulate", "0.6"]
+    subprocess.run(cmd + ["--out", str(out)], check=True, capture_output=True, timeout=1800)
+    assert abs(json.loads(out.read_text())["friction"] - 0.6) < 0.001  # was 0.0038 off
