@@ -217,14 +217,15 @@ def rewards_and_endings(
 def observation(
     state: ti.types.ndarray(),
     goal_xy: ti.types.ndarray(),
-    goal_z: ti.f32,
+    goal_z: ti.types.ndarray(),
     prev_object_xy: ti.types.ndarray(),
     first: ti.types.ndarray(),
     out: ti.types.ndarray(),
     p: ti.template(),
 ):
     """The state vector [N, 16] float32 (docs/spec.md section 5: roll, pitch, v_B, w_B, d_mo,
-    u_mo, d_og^xy, delta d_og^xy (0 where `first`), u_mg^xy) against the goals (goal_xy, goal_z)."""
+    u_mo, d_og^xy, delta d_og^xy (0 where `first`), u_mg^xy) against the goals (goal_xy [N, 2],
+    goal_z [N] float32: the height of each env's goal point, its cube's centre at rest)."""
     for i_b in range(state.shape[0]):
         _pos, vel_v, omega_v, rot, p_m, pos_o, _ox, _oy, gx, gy, d_og, moved = _against_goal(
             state, goal_xy, prev_object_xy, i_b, p
@@ -237,7 +238,7 @@ def observation(
         to_obj = pos_o - p_m
         d_mo = to_obj.norm()
         u_mo = rot.transpose() @ to_obj / ti.max(d_mo, 1e-9)
-        to_goal = rot.transpose() @ (vec3(gx, gy, goal_z) - p_m)
+        to_goal = rot.transpose() @ (vec3(gx, gy, goal_z[i_b]) - p_m)
         norm_goal = ti.max(ti.sqrt(to_goal[0] ** 2 + to_goal[1] ** 2), 1e-9)
         v_b = rot.transpose() @ vel_v
         w_b = rot.transpose() @ omega_v

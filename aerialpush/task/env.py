@@ -22,6 +22,7 @@ from aerialpush.sim.body_views import BODY_FIELDS, BODY_NAMES, BodyView, BodyVie
 from aerialpush.sim.simulator import Simulator
 from aerialpush.task.goals import GoalSampler
 from aerialpush.task.logic import END_CAUSES, REWARD_TERMS, STATE_DIM, TaskKernels, task_params
+from aerialpush.task.randomization import Randomizer
 
 PRIVILEGED_PREFIX = "priv/"
 
@@ -48,6 +49,11 @@ class PushEnv:
     vel [N, 3] m/s, omega [N, 3] rad/s, in W) and `priv/goal_xy` [N, 2] m are the true state for
     privileged baselines (the scripted pusher) and for rendering. Like `log/...` they are not part
     of `obs_space`: learners and replay never see them.
+
+    Domain randomisation (`EnvConfig.randomization`, `env.randomizer`): per-env physical
+    parameters (`env.sim.physical_params()`), action latency (`env.action_latency`) and start
+    offsets drawn at each reset, noise on `state` and `depth` at each step; the rewards, the
+    terminations and the `priv/...` entries always see the true state.
     """
 
     action_dim = 4
@@ -56,7 +62,7 @@ class PushEnv:
         self.config = config or EnvConfig()
         cfg = self.config
         self.num_envs = cfg.num_envs
-        self.sim = Simulator(cfg.num_envs, cfg.sim)
+        self.sim = Simulator(cfg.num_envs, cfg.sim, per_env_bodies=cfg.randomization.physical)
         self.device = self.sim.device
         self.sim.set_friction(torch.tensor(friction_values(cfg), dtype=self.sim.dtype))
         assets = self.sim.assets
@@ -68,6 +74,8 @@ class PushEnv:
             self.random_streams("goals", device="cpu"),
         )
         self._start_streams = self.random_streams("start", device="cpu")
+        self.randomizer = Randomizer(cfg, self.sim, self.random_streams)
+        self._goal_height = self._goal_heights()
         n, dev = cfg.num_envs, self.device
         self.goal_xy = torch.zeros(n, 2, device=dev)
         self.prev_object_xy = torch.zeros(n, 2, device=dev)
@@ -114,6 +122,9 @@ class PushEnv:
         config's (the next resets draw from them)."""
         self._goals.streams = self.random_streams("goals", int(seed), device="cpu")
         self._start_streams = self.random_streams("start", int(seed), device="cpu")
+        self.randomizer = Randomizer(
+            self.config, self.sim, lambda purpose: self.random_streams(purpose, int(seed))
+        )
 
     def random_streams(
         self, purpose: str, seed: int | None = None, device: torch.device | str | None = None
@@ -145,7 +156,7 @@ class PushEnv:
         """Advance 0.1 s with action [N, 4] in [-1, 1] (clipped); see the class docstring."""
         action = self._check_action(action)
         resetting = self._needs_reset.clone()
-        self.sim.command_action(action)
+        self.sim.command_action(self.randomizer.delay(action))
         self.sim.step(self.config.substeps_per_step)
         touch = self.sim.state_touch()
         self._reset_envs(resetting)
@@ -183,6 +194,7 @@ class PushEnv:
             "needs_reset": self._needs_reset.clone(),
             "goal_streams": self._goals.streams.state_dict(),
             "start_streams": self._start_streams.state_dict(),
+            "randomization": self.randomizer.state_dict(),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -194,15 +206,20 @@ class PushEnv:
         self._needs_reset = state["needs_reset"].to(self.device).clone()
         self._goals.streams.load_state_dict(state["goal_streams"])
         self._start_streams.load_state_dict(state["start_streams"])
+        if "randomization" in state:  # absent in states saved before it existed
+            self.randomizer.load_state_dict(state["randomization"])
 
     # ------------------------------------------------------------------ internals
     def _reset_envs(self, mask: torch.Tensor) -> None:
         if not mask.any():
             return
+        self.randomizer.begin_episodes(mask)
         self.sim.reset(mask)
+        self._goal_height = self._goal_heights()
         if self.config.start_bearing_spread > 0:
             self._spread_vehicle_start(mask)
-        start_xy = self.sim.start_bodies().object.pos[:2].float().expand(int(mask.sum()), 2)
+        self.randomizer.perturb_start(mask)
+        start_xy = self.sim.bodies().object.pos[mask, :2].float()
         self.goal_xy[mask] = self._goals.first(start_xy, mask).to(self.goal_xy.dtype)
         self.prev_object_xy[mask] = start_xy
         for counter in (
@@ -221,9 +238,9 @@ class PushEnv:
         radius, usual = float(offset.norm()), math.atan2(float(offset[1]), float(offset[0]))
         u = self._start_streams.uniform((1,), mask.cpu())[:, 0].to(self.device)
         bearing = usual + (2.0 * u - 1.0) * self.config.start_bearing_spread
-        n = self.num_envs
-        pos = start.vehicle.pos.expand(n, 3).clone()
-        quat = start.vehicle.quat.expand(n, 4).clone()
+        # from the reset state (its height follows the env's cube size)
+        current = self.sim.bodies().vehicle
+        pos, quat = current.pos.clone(), current.quat.clone()
         pos[mask, 0] = start.object.pos[0] + radius * torch.cos(bearing).to(pos.dtype)
         pos[mask, 1] = start.object.pos[1] + radius * torch.sin(bearing).to(pos.dtype)
         yaw = (bearing - usual).to(quat.dtype)  # the usual start faces the cube at yaw 0
@@ -231,15 +248,22 @@ class PushEnv:
         quat[mask, 0], quat[mask, 3] = torch.cos(0.5 * yaw), torch.sin(0.5 * yaw)
         self.sim.set_state(mask, vehicle_pos=pos, vehicle_quat=quat)
 
+    def _goal_heights(self) -> torch.Tensor:
+        """[N] float32: each env's goal height, its cube's centre at rest on the table (the
+        start height, raised by half the difference of its edge from the nominal one)."""
+        edge = self.sim.physical_params()["object_edge"]
+        nominal = 2.0 * self.sim.params.object_half[0]
+        return (self._goals.goal_z + (edge - nominal) / 2.0).float()
+
     def _state_vector(self, first: torch.Tensor) -> torch.Tensor:
         """[N, 16] float32, a new tensor: the observation against the current goals."""
         return self.task_logic.observation(
-            self.sim.raw_state(), self.goal_xy, self._goals.goal_z, self.prev_object_xy, first
+            self.sim.raw_state(), self.goal_xy, self._goal_height, self.prev_object_xy, first
         )
 
     def _observe(self, reward, terms, first, last, terminal, cause) -> dict[str, torch.Tensor]:
         obs = {
-            "state": self._state_vector(first),
+            "state": self.randomizer.observe_state(self._state_vector(first)),
             "reward": reward.float(),
             "is_first": first.clone(),
             "is_last": last.clone(),
@@ -259,9 +283,8 @@ class PushEnv:
                 ).clone()
         obs[f"{PRIVILEGED_PREFIX}goal_xy"] = self.goal_xy.clone()
         if self._depth_buf is not None:
-            obs["depth"] = (
-                self.sim.render_depth(self.config.depth_size, out=self._depth_buf).float().clone()
-            )
+            depth = self.sim.render_depth(self.config.depth_size, out=self._depth_buf).float()
+            obs["depth"] = self.randomizer.observe_depth(depth.clone())
         return obs
 
     def _check_mask(self, mask) -> torch.Tensor:

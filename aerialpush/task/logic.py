@@ -95,14 +95,16 @@ class TaskKernels:
         self,
         state: torch.Tensor,
         goal_xy: torch.Tensor,
-        goal_z: float,
+        goal_z: float | torch.Tensor,
         prev_object_xy: torch.Tensor,
         first: torch.Tensor,
     ) -> torch.Tensor:
         """The state vector [N, 16] float32 (a new tensor) against the goals (goal_xy [N, 2], at
-        height goal_z m); delta d_og is 0 where first [N] bool."""
+        height goal_z m: one for every env or [N]); delta d_og is 0 where first [N] bool."""
         out = torch.empty(self.num_envs, STATE_DIM, device=self.device)
+        height = torch.as_tensor(goal_z, dtype=torch.float32, device=self.device)
+        height = height.expand(self.num_envs).contiguous()
         task_logic.observation(
-            state, goal_xy, float(goal_z), prev_object_xy, first.to(torch.int32), out, self.params
+            state, goal_xy, height, prev_object_xy, first.to(torch.int32), out, self.params
         )
         return out
