@@ -200,6 +200,7 @@ class PushEnv:
     def load_state_dict(self, state: dict) -> None:
         """Restore a `state_dict()` (an env of the same number of envs and precision)."""
         self.sim.load_state_dict(state["sim"])
+        self._goal_height = self._goal_heights()  # follows the restored cube sizes
         for name in ("goal_xy", "prev_object_xy", "goals_completed"):
             getattr(self, name).copy_(state[name])
         self._counters.copy_(state["counters"])  # in place: the named views stay valid
