@@ -76,3 +76,32 @@ def test_debug_training_and_eval_on_cuda(tmp_path):
     assert result["results"], result
     config = json.loads((run / "config.json").read_text())
     assert config["device"] == "cuda" and config["env"]["sim"]["arch"] == "cuda"
+
+
+def test_replay_on_the_gpu_samples_the_cpu_replays_batches():
+    from aerialpush.agent.replay import SequenceReplay
+
+    spec = {"state": ((3,), torch.float32), "depth": ((1, 4, 4), torch.float16)}
+    replays = [SequenceReplay(spec, 2, num_envs=4, capacity=16, device=d) for d in ("cpu", "cuda")]
+    for _ in range(20):
+        step = {
+            "state": torch.randn(4, 3),
+            "depth": torch.rand(4, 1, 4, 4),
+            "action": torch.randn(4, 2),
+        }
+        for replay in replays:
+            replay.add(step)
+    cpu, gpu = (r.sample(8, 5, torch.Generator().manual_seed(3)) for r in replays)
+    for key in cpu:
+        assert gpu[key].device.type == "cuda"
+        assert torch.equal(gpu[key].cpu(), cpu[key]), key
+
+
+def test_debug_training_resumes_with_replay_on_the_gpu(tmp_path):
+    run = tmp_path / "run"
+    cli = [sys.executable, "-m", "aerialpush.cli", "train", "--preset", "debug", "--device", "cuda"]
+    cli += ["--set", "replay_on_device=true", "--logdir", str(run)]
+    _run(cli)
+    _run([*cli, "--resume", "--steps", "768"])
+    config = json.loads((run / "config.json").read_text())
+    assert config["replay_on_device"] is True

@@ -35,6 +35,7 @@ class TrainConfig:
     seq_len: int = 64  # steps per sequence
     train_every: int = 16  # env steps collected per update (replay ratio = batch seq_len / this)
     replay_capacity: int = 1_000_000  # env steps kept (oldest dropped)
+    replay_on_device: bool = False  # keep replay on `device` (a GPU's memory), not the CPU's
     prefill_policy: str = (
         "random"  # "random" | "scripted" (privileged controller, docs/spec.md section 9 baseline)
     )

@@ -85,7 +85,9 @@ class TrainingRun:
         self.trainer.counters = Counters(**payload["counters"])
         replay_file = Path(logdir) / REPLAY
         if self.replay is not None and replay_file.is_file():
-            self.replay.load_state_dict(torch.load(replay_file, weights_only=True))
+            self.replay.load_state_dict(
+                torch.load(replay_file, map_location="cpu", weights_only=True)
+            )
         if "loop" not in payload:
             return False
         self.trainer.load_state_dict(payload["loop"])
@@ -110,6 +112,7 @@ def build_run(config: TrainConfig) -> TrainingRun:
         env.action_dim,
         env.num_envs,
         capacity=config.replay_capacity // env.num_envs,
+        device=config.device if config.replay_on_device else "cpu",
     )
     trainer = Trainer(
         env, agent, replay, config.batch, config.seq_len, config.train_every, generator
