@@ -404,12 +404,18 @@ RANDOMIZATION_PROFILES: dict[str, RandomizationConfig] = {
 }
 
 
+def randomization_profile(name: str) -> RandomizationConfig:
+    """The named profile of RANDOMIZATION_PROFILES; an unknown name is a ValueError listing the
+    known ones."""
+    if name not in RANDOMIZATION_PROFILES:
+        raise ValueError(
+            f"unknown randomization profile {name!r}; choose one of "
+            f"{', '.join(RANDOMIZATION_PROFILES)}"
+        )
+    return RANDOMIZATION_PROFILES[name]
+
+
 def apply_randomization(config: EnvConfig, profile: str) -> EnvConfig:
     """`config` with the randomisation of the named profile (RANDOMIZATION_PROFILES) in place of
     its own; everything else unchanged. An unknown name is a ValueError listing the known ones."""
-    if profile not in RANDOMIZATION_PROFILES:
-        raise ValueError(
-            f"unknown randomization profile {profile!r}; choose one of "
-            f"{', '.join(RANDOMIZATION_PROFILES)}"
-        )
-    return config.replace(randomization=RANDOMIZATION_PROFILES[profile])
+    return config.replace(randomization=randomization_profile(profile))
