@@ -14,10 +14,14 @@ from aerialpush.config import (
     EVAL_SEED,
     FRICTION_MAX,
     FRICTION_MIN,
+    RANDOMIZATION_PROFILES,
     TASKS,
 )
 
 TASK_HELP = f"{' | '.join(TASKS)} (repeatable; default all)"
+RANDOMIZE_HELP = (
+    f"domain randomisation: {' | '.join(RANDOMIZATION_PROFILES)} (docs/spec.md section 7)"
+)
 MU_RANGE = f"[{FRICTION_MIN:g}, {FRICTION_MAX:g}]"
 RAY_HELP = "run on Ray: auto (the running cluster), local (start one here) or HOST:PORT"
 
@@ -68,6 +72,7 @@ def train(
     ray: str = typer.Option(None, "--ray", help=RAY_HELP + " (one task per --seeds run)"),
     cpus_per_run: int = typer.Option(1, help="with --ray: CPUs (torch and Taichi threads) per run"),
     gpus_per_run: float = typer.Option(None, help="with --ray: GPUs per run (default 1 on cuda)"),
+    randomize: str = typer.Option(None, help=RANDOMIZE_HELP + "; default: none, or the run's"),
 ) -> None:
     """Train DreamerV3 (or PPO) on the push task; metrics, checkpoints and config land in --logdir.
 
@@ -86,6 +91,7 @@ def train(
         device=device,
         depth=depth,
         prefill=prefill,
+        randomize=randomize,
         overrides=tuple(set_ or ()),
     )
     try:
@@ -167,12 +173,14 @@ def eval_command(
         help="a checkpoint's agent samples its actions (each env's own stream) instead of acting "
         "greedily (the protocol)",
     ),
+    randomize: str = typer.Option("none", help=RANDOMIZE_HELP),
 ) -> None:
     """Goals completed per episode, per task and friction (docs/spec.md section 9); prints a table, writes JSON."""
     from rich.console import Console
     from rich.table import Table
 
     from aerialpush.atomic_io import check_writable
+    from aerialpush.config import randomization_profile
     from aerialpush.evaluation.evaluate import (
         EvalConfig,
         evaluate,
@@ -194,6 +202,7 @@ def eval_command(
             envs=envs,
             seconds=seconds,
             seed=seed,
+            randomization=randomization_profile(randomize),
         )
         if out is not None:
             check_writable(out)
@@ -267,10 +276,12 @@ def sweep(
     cpus_per_task: int = typer.Option(
         1, help="with --ray: CPUs (torch and Taichi threads) per task"
     ),
+    randomize: str = typer.Option("none", help=RANDOMIZE_HELP),
 ) -> None:
     """The paper's figure: goals per episode vs friction for each policy; CSV, JSON and PNG."""
     import dataclasses
 
+    from aerialpush.config import randomization_profile
     from aerialpush.evaluation.evaluate import EvalConfig, evaluate
     from aerialpush.evaluation.first_goal import resolve_checkpoint
     from aerialpush.evaluation.policies import policy_source
@@ -289,6 +300,7 @@ def sweep(
         names = list(policy) if policy else ([] if sources else ["scripted"])
         sources += [policy_source(name, None, seed) for name in names]
         frictions = parse_friction_spec(friction)
+        randomization = randomization_profile(randomize)
         configs = {
             source.label: EvalConfig(
                 policy=source.label,
@@ -297,6 +309,7 @@ def sweep(
                 envs=envs,
                 seconds=seconds,
                 seed=seed,
+                randomization=randomization,
             )
             for source in sources
         }
@@ -358,13 +371,15 @@ def render(
     camera: str = typer.Option(
         "follow", help="follow (keeps the vehicle and the cube in view) | fixed (above the table)"
     ),
+    randomize: str = typer.Option("none", help=RANDOMIZE_HELP),
 ) -> None:
     """One episode as a video: third-person view, trails, goal, depth inset, heads-up line."""
     from aerialpush.atomic_io import check_writable
-    from aerialpush.config import EnvConfig
+    from aerialpush.config import EnvConfig, randomization_profile
 
     try:
         source = _policy_source(policy, checkpoint, seed)
+        randomization = randomization_profile(randomize)
         # the env's own checks: task, friction, episode length
         EnvConfig(num_envs=1, task=task, friction=friction, episode_seconds=seconds)
         if width < 640 or height < 360:
@@ -390,6 +405,7 @@ def render(
         view,
         show_progress=sys.stderr.isatty(),
         depth_size=source.depth_size or EnvConfig().depth_size,  # the inset is always drawn
+        randomization=randomization,
     )
     typer.echo(
         f"wrote {out}: {info['frames']} frames, {info['goals']} goals, return {info['return']:.0f}"

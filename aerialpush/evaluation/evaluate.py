@@ -25,6 +25,7 @@ from aerialpush.config import (
     FRICTION_MIN,
     TASKS,
     EnvConfig,
+    RandomizationConfig,
     SimConfig,
 )
 from aerialpush.evaluation.policies import Policy
@@ -44,6 +45,9 @@ class EvalConfig:
     seed: int = EVAL_SEED
     sim: SimConfig = field(default_factory=SimConfig)
     first_env: int = 0  # index of the first env of each friction (a chunk of a larger evaluation)
+    # domain randomisation of the evaluation envs (`randomization_profile(name)`); the paper's
+    # protocol has none
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
 
     def __post_init__(self):
         if self.envs < 1:
@@ -140,6 +144,7 @@ def _eval_env(task: str, config: EvalConfig, depth_size: int, cache: dict | None
             env_ids=ids,
             episode_seconds=config.seconds,
             sim=config.sim,
+            randomization=config.randomization,
         )
     )
     if cache is not None:

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from rich.progress import Progress
 
-from aerialpush.config import EnvConfig
+from aerialpush.config import EnvConfig, RandomizationConfig
 from aerialpush.evaluation.policies import Policy
 from aerialpush.evaluation.rollout import rollout
 from aerialpush.sim.rotation import quat_to_matrix
@@ -127,9 +127,11 @@ def render_episode(
     view: ViewConfig | None = None,
     show_progress: bool = True,
     depth_size: int = 64,
+    randomization: RandomizationConfig | None = None,
 ) -> dict:
     """Run one episode of the policy `make_policy(env)` and write it to `out` (MP4, written
-    atomically). depth_size: px of the depth image (the inset, and the agent's input)."""
+    atomically). depth_size: px of the depth image (the inset, and the agent's input);
+    randomization: the env's domain randomisation (None: none)."""
     view = view or ViewConfig()
     env = PushEnv(
         EnvConfig(
@@ -141,6 +143,7 @@ def render_episode(
             eval_mode=True,
             seed=seed,
             episode_seconds=seconds,
+            randomization=randomization or RandomizationConfig(),
         )
     )
     policy = make_policy(env)

@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from aerialpush.config import randomization_profile
 from aerialpush.config_io import apply_overrides
 from aerialpush.runs.checkpoint import LATEST
 from aerialpush.runs.train_config import TrainConfig, preset
@@ -32,6 +33,7 @@ class TrainOptions:
     device: str | None = None  # cpu | cuda: the agent's and the physics' device
     depth: bool | None = None  # depth images as agent input
     prefill: str | None = None  # POLICY:STEPS, e.g. scripted:64000 (DreamerV3's replay)
+    randomize: str | None = None  # a domain-randomisation profile (RANDOMIZATION_PROFILES)
     overrides: tuple[str, ...] = ()  # key=value, any field (`--set`)
 
     def config(self, resume_dir: Path | None = None, seed: int | None = None) -> TrainConfig:
@@ -54,6 +56,8 @@ class TrainOptions:
             env_changes["num_envs"] = self.num_envs
         if self.depth is not None:
             env_changes["depth"] = self.depth
+        if self.randomize is not None:
+            env_changes["randomization"] = randomization_profile(self.randomize)
         if self.device is not None:
             env_changes["sim"] = dataclasses.replace(config.env.sim, arch=self.device)
         changes = {}

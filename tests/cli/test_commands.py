@@ -54,6 +54,24 @@ def test_eval_writes_results_of_the_documented_shape(tmp_path):
     assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
 
 
+def test_eval_under_a_randomization_profile_gives_each_env_its_own_episode(tmp_path):
+    """The alternating task starts every env alike: without randomisation the envs of one
+    friction play one episode; `--randomize perturbed-start` gives each its own start."""
+    returns = {}
+    for profile in ("none", "perturbed-start"):
+        out = tmp_path / f"{profile}.json"
+        args = ["eval", "--task", "alternating", "--friction", "0.4", "--envs", "3"]
+        args += ["--seconds", "3", "--randomize", profile, "--out", str(out)]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+        payload = json.loads(out.read_text())
+        returns[profile] = payload["results"][0]["returns"]
+        recorded = payload["config"]["randomization"]
+        assert (recorded["object_start_xy"] > 0) == (profile == "perturbed-start")
+    assert len(set(returns["none"])) == 1
+    assert len(set(returns["perturbed-start"])) == 3
+
+
 def test_eval_scripted_completes_goals(tmp_path):
     out = tmp_path / "eval.json"
     args = ["eval", "--task", "alternating", "--friction", "0.2", "--envs", "2", "--seconds", "20"]
@@ -73,6 +91,7 @@ def test_eval_scripted_completes_goals(tmp_path):
         (["--seconds", "0"], "seconds must be at least one step"),
         (["--out", "/nonexistent-dir/x.json"], "does not exist"),
         (["--policy", "scripted", "--sample"], "--sample applies to a trained agent"),
+        (["--randomize", "bogus"], "unknown randomization profile 'bogus'"),
     ],
 )
 def test_eval_rejects_bad_input_in_one_line(args, message):
@@ -223,6 +242,7 @@ def test_render_writes_a_video_that_reads_back(tmp_path):
         (["--out", "/nonexistent-dir/e.mp4"], "does not exist"),
         (["--out", "episode.avi"], "must be an .mp4"),
         (["--camera", "orbit"], "camera must be one of fixed, follow"),
+        (["--randomize", "bogus"], "unknown randomization profile"),
     ],
 )
 def test_render_rejects_bad_input(args, message):

@@ -109,6 +109,7 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(tmp_path, monkeypatch):
         (["--prefill", "scripted"], "POLICY:STEPS"),
         (["--prefill", "magic:10"], "prefill policy must be one of"),
         (["--resume"], "no checkpoint"),
+        (["--randomize", "bogus"], "unknown randomization profile 'bogus'"),
     ],
 )
 def test_train_rejects_bad_input(args, message, tmp_path):
@@ -154,6 +155,19 @@ def test_train_with_depth_images(tmp_path):
     payload = load_checkpoint(logdir)
     assert payload["obs_space"]["depth"] == [[1, 16, 16], "float32"]
     assert payload["counters"]["updates"] > 0
+
+
+def test_train_under_the_wide_profile_records_it_and_resumes_with_it(tmp_path):
+    logdir = tmp_path / "wide"
+    args = ["train", "--preset", "debug", "--randomize", "wide", "--steps", "160"]
+    result = runner.invoke(app, [*args, "--logdir", str(logdir)])
+    assert result.exit_code == 0, result.output
+    randomization = load_checkpoint(logdir)["config"]["env"]["randomization"]
+    assert randomization["object_mass"] == [0.2, 1.0] and randomization["action_latency"] == [0, 2]
+    more = ["train", "--resume", "--steps", "320", "--logdir", str(logdir)]
+    result = runner.invoke(app, more)
+    assert result.exit_code == 0, result.output
+    assert load_checkpoint(logdir)["config"]["env"]["randomization"] == randomization
 
 
 def test_first_goal_selection_screens_snapshots_in_order(run_dir, tmp_path, monkeypatch):
