@@ -21,11 +21,15 @@ import time
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
+BF16 = "ppo.precision=bf16"
 CASES: dict[str, list[str]] = {
     "eager-1thread": ["torch_threads=1", "env.sim.cpu_threads=1"],
     "compile-1thread": ["torch_threads=1", "env.sim.cpu_threads=1", "ppo.compile=true"],
     "eager-2threads": ["torch_threads=2", "env.sim.cpu_threads=2"],
     "compile-2threads": ["torch_threads=2", "env.sim.cpu_threads=2", "ppo.compile=true"],
+    # and the networks' matrix products in bfloat16 (ppo.precision)
+    "compile-bf16-1thread": ["torch_threads=1", "env.sim.cpu_threads=1", "ppo.compile=true", BF16],
+    "compile-bf16-2threads": ["torch_threads=2", "env.sim.cpu_threads=2", "ppo.compile=true", BF16],
 }
 
 
