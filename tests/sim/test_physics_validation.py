@@ -39,6 +39,28 @@ def test_resting_object_does_not_drift(sim, mu):
     assert (pos - start).norm().item() < 1e-3
 
 
+@pytest.mark.parametrize("mu", [0.05, 0.5])
+def test_a_resting_cube_settles_within_the_slop_and_then_stays(sim, mu):
+    """The 4-sweep Gauss-Seidel solver does not converge on the four corner contacts in one
+    substep: the first-solved corners take more of the load, so a cube set down at rest tilts
+    and sinks a little before it settles (docs/physics.md, "A cube at rest"). Bounded: within
+    2 s it sinks less than the 0.5 mm penetration slop, tilts < 0.5 deg and slides < 0.5 mm
+    (measured 0.25 mm, 0.29 deg, 0.26 mm at mu 0.05); from 4 s to 10 s it stays put."""
+    sim.set_friction(mu)
+    start, _ = _object(sim)
+    sim.advance(2.0)
+    pos, _ = _object(sim)
+    assert 0 < start[2] - pos[2] < sim.params.solver.penetration_slop
+    assert _tilt_deg(sim.state().object_quat[0]) < 0.5
+    assert (pos[:2] - start[:2]).norm() < 5e-4
+    sim.advance(2.0)
+    settled, _ = _object(sim)
+    sim.advance(6.0)
+    pos, vel = _object(sim)
+    assert (pos - settled).norm() < 1e-5
+    assert vel.norm() < 1e-4
+
+
 @pytest.mark.parametrize("mu", [0.2, 0.5, 0.8])
 def test_sliding_stopping_distance(sim, mu):
     sim.set_friction(mu)
