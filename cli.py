@@ -461,6 +461,29 @@ def figure(
 
 
 @app.command()
+def table(
+    results: list[str] = typer.Argument(
+        ..., help="eval JSON files (from --out), each as PATH=ROW|COLUMN, e.g. a policy and an env"
+    ),
+    out: Path = typer.Option(Path("table"), help="output stem: writes .md, .csv and .png"),
+) -> None:
+    """Goals per episode (mean over each file's frictions) of saved evaluations as one table:
+    a row per policy, a column per evaluation (e.g. the robustness table); Markdown, CSV, PNG."""
+    from aerialpush.atomic_io import check_writable
+    from aerialpush.evaluation.goal_table import load_cell, markdown, parse_entry, write_table
+
+    try:
+        cells = [load_cell(*parse_entry(item)) for item in results]
+        for ext in ("md", "csv", "png"):
+            check_writable(out.with_suffix(f".{ext}"))
+    except ValueError as e:
+        _fail(str(e))
+    paths = write_table(out, cells)
+    typer.echo(markdown(cells), nl=False)
+    typer.echo("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+@app.command()
 def identify(
     observation: Path | None = typer.Argument(
         None, help="observed push, CSV or NPZ (columns: see `aerialpush.identify.COLUMNS`)"

@@ -273,3 +273,34 @@ def test_follow_camera_keeps_vehicle_and_cube_in_view():
     )
     far = project(np.array([[3.0, 2.5, 2.8]]))  # the fixed camera loses a vehicle flown off
     assert len(far) == 0 or not ((far >= 0) & (far < [fixed.width, fixed.height])).all()
+
+
+def test_table_places_each_evaluation_by_row_and_column(tmp_path):
+    """Two policies x two envs from four eval files: each cell is the mean over the file's
+    frictions, per task; a file without a row and column label is one clear error."""
+    files = {}
+    for policy in ("zero", "scripted"):
+        for profile in ("none", "heavy-cube"):
+            out = tmp_path / f"{policy}_{profile}.json"
+            args = ["eval", "--policy", policy, "--task", "alternating", "--friction", "0.2,0.4"]
+            args += ["--envs", "2", "--seconds", "12", "--randomize", profile, "--out", str(out)]
+            assert runner.invoke(app, args).exit_code == 0
+            files[(policy, profile)] = out
+    entries = [f"{path}={policy}|{profile}" for (policy, profile), path in files.items()]
+    stem = tmp_path / "robust"
+    result = runner.invoke(app, ["table", *entries, "--out", str(stem)])
+    assert result.exit_code == 0, result.output
+    lines = stem.with_suffix(".md").read_text().splitlines()
+    assert lines[0] == "| policy | task | none | heavy-cube |"
+    for (policy, profile), path in files.items():
+        saved = json.loads(path.read_text())["results"]
+        assert [r["friction"] for r in saved] == [0.2, 0.4]
+        mean = sum(r["completions_mean"] for r in saved) / 2
+        spread = sum(r["completions_std"] for r in saved) / 2
+        line = next(line for line in lines if line.startswith(f"| {policy} | alternating"))
+        value = line.split(" | ")[2 + ("none", "heavy-cube").index(profile)].strip(" |")
+        assert value == f"{mean:.2f} (+- {spread:.2f})", (policy, profile)
+    assert stem.with_suffix(".png").stat().st_size > 0
+    assert len(stem.with_suffix(".csv").read_text().splitlines()) == 1 + 4
+    bad = runner.invoke(app, ["table", str(files[("zero", "none")]), "--out", str(stem)])
+    _assert_usage_error(bad, "PATH=ROW|COLUMN")
