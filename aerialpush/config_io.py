@@ -49,8 +49,14 @@ def from_dict(cls, data: dict):
     return cls(**{k: _convert(hints[k], v) for k, v in data.items()})
 
 
-def _parse_value(text: str, current: Any, path: str):
-    """`text` in the type of the current value (JSON syntax, bare strings allowed)."""
+def _parse_value(text: str, current: Any, path: str, words: tuple[str, ...] = ()):
+    """`text` in the type of the current value (JSON syntax, bare strings allowed); `words`: a
+    true/false field that also takes these words (a class's `BOOL_OR_WORD`, e.g. `compile`:
+    true, false or "auto")."""
+    if words:
+        if text in words:
+            return text
+        current = False  # otherwise a bool, whatever word it holds now
     if isinstance(current, str):
         return text
     try:
@@ -96,7 +102,8 @@ def apply_override(config, assignment: str):
         if len(keys) == 1:
             if dataclasses.is_dataclass(current):
                 raise ValueError(f"--set: {path!r} is a group; set one of its fields")
-            new = _parse_value(text.strip(), current, path)
+            words = getattr(type(obj), "BOOL_OR_WORD", {}).get(name, ())
+            new = _parse_value(text.strip(), current, path, words)
         else:
             new = replace(current, keys[1:])
         return dataclasses.replace(obj, **{name: new})

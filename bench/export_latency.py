@@ -57,7 +57,7 @@ def fresh_graph(algo: str, preset_name: str):
     if algo == "ppo":
         agent = PPO(obs_space, ACTION_DIM, 1, config.ppo)
     else:
-        agent = Dreamer(obs_space, ACTION_DIM, 1, config.agent)
+        agent = Dreamer(obs_space, ACTION_DIM, 1, config.resolved().agent)
     return policy_graph(agent, obs_space, {"control_dt": config.env.control_dt})
 
 

@@ -94,6 +94,7 @@ def measure(case: str, updates: int, device: str) -> dict:
     from aerialpush.training.build import build_run
 
     preset_name, overrides = CASES[case]
+    overrides = ["agent.compile=false", *overrides]  # eager unless the case compiles
     config = apply_overrides(preset(preset_name).replace(device=device), overrides)
     # a small replay: the timing needs only a few sequences per env
     config = config.replace(replay_capacity=4 * config.seq_len * config.env.num_envs)

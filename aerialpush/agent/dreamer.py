@@ -41,14 +41,18 @@ class DreamerConfig:
     # steps, metrics kept as tensors (no host synchronisation inside an update). Compilation is
     # paid once per machine (inductor's disk cache). Its random draws (latent samples, actions)
     # come from inductor's generator, not torch's global one, so a run differs from the same
-    # seed without it; with the draws made eager (tests), the losses and gradients agree
-    compile: bool = False
+    # seed without it; with the draws made eager (tests), the losses and gradients agree.
+    # "auto" (a training config's value, resolved before an agent is built): compile when the
+    # planned run is long enough to repay the compilation (`TrainConfig.resolved`)
+    compile: bool | str = False
+
+    BOOL_OR_WORD = {"compile": ("auto",)}  # `--set agent.compile=auto` (config_io)
 
     def __post_init__(self):
         if self.precision not in ("fp32", "bf16"):
             raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
-        if not isinstance(self.compile, bool):
-            raise ValueError(f"compile must be true or false, got {self.compile!r}")
+        if not isinstance(self.compile, bool) and self.compile != "auto":
+            raise ValueError(f"compile must be true, false or 'auto', got {self.compile!r}")
         if self.optimizer not in ("adam", "laprop"):
             raise ValueError(f"optimizer must be 'adam' or 'laprop', got {self.optimizer!r}")
         if self.warmup < 0 or self.agc < 0:
@@ -65,6 +69,8 @@ class Dreamer:
         device: str = "cpu",
     ):
         self.config = c = config or DreamerConfig()
+        if not isinstance(c.compile, bool):
+            raise ValueError("agent.compile='auto' is resolved by the training config first")
         self.device = torch.device(device)
         self.action_dim = action_dim
         self.world_model = WorldModel(obs_space, action_dim, c.world_model).to(self.device)

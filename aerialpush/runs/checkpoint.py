@@ -91,7 +91,7 @@ def load_agent(path: Path, device: str = "cpu"):
         if config.algo == "ppo":
             agent = PPO(obs_space, action_dim, 1, config.ppo, device)
         else:
-            agent = Dreamer(obs_space, action_dim, 1, config.agent, device)
+            agent = Dreamer(obs_space, action_dim, 1, config.resolved().agent, device)
         agent.load_state_dict(payload["agent"], optimizers=False)
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{str(path)!r} is a damaged checkpoint ({e})") from None

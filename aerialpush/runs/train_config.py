@@ -75,6 +75,25 @@ class TrainConfig:
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
 
+    def planned_updates(self) -> float:
+        """DreamerV3 updates the run is planned for: its env steps after the prefill, one update
+        per `train_every`, capped by its hours at 2 updates/s (the eager rate on one CPU core)."""
+        updates = max(self.steps - self.prefill_steps, 0) / self.train_every
+        return min(updates, self.hours * 3600.0 * 2.0) if self.hours else updates
+
+    def resolved(self) -> TrainConfig:
+        """This config with `agent.compile="auto"` decided: compiled when the run is planned for
+        at least AUTO_COMPILE_UPDATES updates (compilation costs ~1 min from inductor's disk
+        cache, ~6 min without it; the compiled update is 1.5-1.8x faster on the CPU), so a short
+        run such as the quick start's stays eager."""
+        if self.agent.compile != "auto":
+            return self
+        compile_ = self.planned_updates() >= AUTO_COMPILE_UPDATES
+        return self.replace(agent=dataclasses.replace(self.agent, compile=compile_))
+
+
+AUTO_COMPILE_UPDATES = 3000
+
 
 def model_size_block(deter: int, hidden: int, groups: int, classes: int, units: int, cnn: int):
     """The override block of a model size: RSSM (deter, hidden, latents groups x classes), MLP
@@ -108,6 +127,10 @@ PRESET_CPU: tuple[str, ...] = (
     "agent.world_model.learn_terminations=false",
     *FAST_LR,
     "hours=2.0",
+    # the whole update compiled for runs long enough to repay it: it learned as well per update
+    # as eager in the 2.5-hour runs of docs/experiments.md (2026-12-20) and makes 1.5-1.8x the
+    # updates per hour
+    "agent.compile=auto",
     # from scratch (2,048 random steps): in the 2-hour comparison of docs/experiments.md
     # it completed goals, the same run seeded with 64,000 scripted steps did not
     "eval_every=50000",
@@ -157,6 +180,7 @@ PRESET_BLOCKS: dict[str, tuple[str, ...]] = {
         *model_size_block(2048, 256, 32, 16, 256, 32),
         "agent.behavior.horizon=15",
         "agent.precision=bf16",
+        "agent.compile=auto",  # CUDA graphs of the whole update on a GPU
         "device=cuda",
         "train_every=32",
         "replay_capacity=2000000",

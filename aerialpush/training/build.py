@@ -95,7 +95,9 @@ class TrainingRun:
 
 
 def build_run(config: TrainConfig) -> TrainingRun:
-    """Seed torch (and set its threads), then build the env, agent, replay and loop of `config`."""
+    """Seed torch (and set its threads), then build the env, agent, replay and loop of `config`
+    (`config.resolved()`: an `agent.compile="auto"` decided; `run.config` holds the result)."""
+    config = config.resolved()
     torch.manual_seed(config.seed)
     if config.torch_threads > 0:
         torch.set_num_threads(config.torch_threads)

@@ -218,6 +218,7 @@ def train(
         echo(
             f"resumed at {run.counters.env_steps} env steps, {run.counters.updates} updates{where}"
         )
+    config = run.config  # resolved (agent.compile="auto" decided)
     write_json_atomic(logdir / "config.json", to_dict(config))
     log = RunLog(logdir)
     if config.algo == "dreamer" and run.counters.env_steps < config.prefill_steps:

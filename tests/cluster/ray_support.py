@@ -53,7 +53,7 @@ def untrained_checkpoint(path: Path) -> Path:
         "is_terminal": ((), torch.bool),
     }
     torch.manual_seed(0)
-    agent = Dreamer(obs_space, 4, 1, config.agent, "cpu")
+    agent = Dreamer(obs_space, 4, 1, config.resolved().agent, "cpu")
     save_checkpoint(
         path,
         config=to_dict(config),

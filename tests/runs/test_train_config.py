@@ -3,6 +3,7 @@
 import json
 
 import pytest
+import torch
 
 from aerialpush.config_io import apply_overrides, from_dict, to_dict
 from aerialpush.runs.train_config import PRESETS, TrainConfig, preset
@@ -80,3 +81,29 @@ def test_a_config_saved_with_a_retired_field_loads_when_it_holds_the_value_left(
     data["env"]["task_logic"] = "torch"
     with pytest.raises(ValueError, match="task_logic = 'torch' is no longer supported"):
         from_dict(TrainConfig, data)
+
+
+def test_compile_auto_compiles_the_long_runs_only():
+    """The `cpu` and `paper` presets compile the update for runs long enough to repay it: a
+    2-hour run (14,400 planned updates) compiles, the quick start's 8,000 steps (372) do not;
+    an explicit true or false is kept; the decided value is what a run saves."""
+    from aerialpush.runs.train_config import AUTO_COMPILE_UPDATES
+    from aerialpush.training.options import TrainOptions
+
+    cpu = preset("cpu")
+    assert cpu.agent.compile == "auto" and preset("paper").agent.compile == "auto"
+    assert cpu.planned_updates() == 14400.0 and cpu.resolved().agent.compile is True
+    short = TrainOptions(steps=8000).config()
+    assert short.planned_updates() == (8000 - 2048) / 16 < AUTO_COMPILE_UPDATES
+    assert short.resolved().agent.compile is False
+    assert preset("paper").resolved().agent.compile is True
+    for word, value in (("true", True), ("false", False)):
+        fixed = apply_overrides(short, [f"agent.compile={word}"])
+        assert fixed.agent.compile is value and fixed.resolved() == fixed
+    assert apply_overrides(cpu, ["agent.compile=false", "agent.compile=auto"]) == cpu
+    with pytest.raises(ValueError, match="cannot parse 'maybe'"):
+        apply_overrides(cpu, ["agent.compile=maybe"])
+    with pytest.raises(ValueError, match="resolved by the training config"):
+        from aerialpush.agent.dreamer import Dreamer
+
+        Dreamer({"state": ((3,), torch.float32)}, 2, 1, cpu.agent)
