@@ -1,6 +1,6 @@
 """Learning curves of one or more training runs (from their `metrics.jsonl`): training episode
 return and goals per episode, and the periodic evaluation's goals per episode per task, against
-env steps and against wall-clock hours."""
+env steps, updates and hours of training."""
 
 from __future__ import annotations
 
@@ -23,11 +23,12 @@ PANELS = (
 
 
 def _series(records: list[dict], key: str, x_key: str) -> tuple[list[float], list[float]]:
+    """(x, y) of every record holding `key`; a record without `x_key` takes the last value seen
+    (every record after the prefill carries the run's hours and updates)."""
     xs, ys = [], []
-    hours = 0.0
+    x = 0.0
     for r in records:
-        hours = r.get("hours", hours)  # every record after the prefill carries the run's hours
-        x = r["env_steps"] if x_key == "env_steps" else hours
+        x = r.get(x_key, x)
         if r.get(key) is not None:
             xs.append(x)
             ys.append(r[key])
@@ -45,13 +46,15 @@ def _running_mean(values: list[float], window: int) -> list[float]:
 
 
 def plot_runs(logdirs: list[Path], out: Path, labels: list[str] | None = None) -> None:
-    """Write a PNG with one row per x axis (env steps, hours) and one column per panel."""
+    """Write a PNG with one row per x axis (env steps, updates, hours) and one column per
+    panel."""
     labels = labels or [Path(d).name for d in logdirs]
     runs = [read_metrics(Path(d) / "metrics.jsonl") for d in logdirs]
-    fig, axes = plt.subplots(2, len(PANELS), figsize=(5.0 * len(PANELS), 7.0), squeeze=False)
-    for row, (x_key, x_label) in enumerate(
-        (("env_steps", "env steps"), ("hours", "wall-clock hours"))
-    ):
+    axes_x = (("env_steps", "env steps"), ("updates", "updates"), ("hours", "training hours"))
+    fig, axes = plt.subplots(
+        len(axes_x), len(PANELS), figsize=(5.0 * len(PANELS), 3.5 * len(axes_x)), squeeze=False
+    )
+    for row, (x_key, x_label) in enumerate(axes_x):
         for col, (key, title) in enumerate(PANELS):
             ax = axes[row][col]
             for label, records in zip(labels, runs, strict=True):
