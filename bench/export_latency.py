@@ -55,7 +55,7 @@ def fresh_graph(algo: str, preset_name: str):
         size = config.env.depth_size
         obs_space["depth"] = ((1, size, size), torch.float32)
     if algo == "ppo":
-        agent = PPO(obs_space, ACTION_DIM, 1, config.ppo)
+        agent = PPO(obs_space, ACTION_DIM, 1, config.resolved().ppo)
     else:
         agent = Dreamer(obs_space, ACTION_DIM, 1, config.resolved().agent)
     return policy_graph(agent, obs_space, {"control_dt": config.env.control_dt})

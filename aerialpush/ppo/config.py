@@ -36,7 +36,9 @@ class PPOConfig:
     compile: bool = False
     # "bf16": the networks' forward passes under bfloat16 autocast (matrix products in bfloat16,
     # accumulated in float32; the means, values, log-probabilities and losses in float32), when
-    # acting and in the update alike, so that a rollout's log-probabilities are the update's own
+    # acting and in the update alike, so that a rollout's log-probabilities are the update's own;
+    # "auto" (a training config's value, resolved before a learner is built): bf16 where the
+    # device multiplies bfloat16 natively (aerialpush.runs.hardware.native_bf16), else fp32
     precision: str = "fp32"
 
     def __post_init__(self):
@@ -49,8 +51,8 @@ class PPOConfig:
             raise ValueError("gamma and lam must be in [0, 1]")
         if self.value_clip < 0 or self.max_grad_norm < 0 or self.target_kl < 0 or self.lr <= 0:
             raise ValueError("value_clip, max_grad_norm and target_kl must be >= 0, lr > 0")
-        if self.precision not in ("fp32", "bf16"):
-            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.precision not in ("fp32", "bf16", "auto"):
+            raise ValueError(f"precision must be 'fp32', 'bf16' or 'auto', got {self.precision!r}")
         if not isinstance(self.compile, bool):
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
         if not self.hidden or min(self.hidden) < 1:

@@ -37,6 +37,8 @@ class PPO:
         seed: int = 0,
     ):
         self.config = cfg = config or PPOConfig()
+        if cfg.precision == "auto":
+            raise ValueError("ppo.precision='auto' is resolved by the training config first")
         images = [k for k, (shape, _) in obs_space.items() if len(shape) > 1]
         if images:
             raise ValueError(f"PPO is state only; the observation has images {images}")

@@ -89,7 +89,7 @@ def load_agent(path: Path, device: str = "cpu"):
         obs_space = space_from_json(payload["obs_space"])
         action_dim = int(payload["action_dim"])
         if config.algo == "ppo":
-            agent = PPO(obs_space, action_dim, 1, config.ppo, device)
+            agent = PPO(obs_space, action_dim, 1, config.resolved().ppo, device)
         else:
             agent = Dreamer(obs_space, action_dim, 1, config.resolved().agent, device)
         agent.load_state_dict(payload["agent"], optimizers=False)

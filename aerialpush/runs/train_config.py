@@ -14,6 +14,7 @@ from aerialpush.agent.dreamer import DreamerConfig
 from aerialpush.config import EnvConfig
 from aerialpush.config_io import apply_overrides
 from aerialpush.ppo.config import PPOConfig
+from aerialpush.runs.hardware import native_bf16
 
 PREFILL_POLICIES = ("random", "scripted")
 ALGOS = ("dreamer", "ppo")
@@ -82,14 +83,19 @@ class TrainConfig:
         return min(updates, self.hours * 3600.0 * 2.0) if self.hours else updates
 
     def resolved(self) -> TrainConfig:
-        """This config with `agent.compile="auto"` decided: compiled when the run is planned for
-        at least AUTO_COMPILE_UPDATES updates (compilation costs ~1 min from inductor's disk
-        cache, ~6 min without it; the compiled update is 1.5-1.8x faster on the CPU), so a short
-        run such as the quick start's stays eager."""
-        if self.agent.compile != "auto":
-            return self
-        compile_ = self.planned_updates() >= AUTO_COMPILE_UPDATES
-        return self.replace(agent=dataclasses.replace(self.agent, compile=compile_))
+        """This config with its "auto" settings decided. `agent.compile`: compiled when the run is
+        planned for at least AUTO_COMPILE_UPDATES updates (compilation costs ~1 min from
+        inductor's disk cache, ~6 min without it; the compiled update is 1.5-1.8x faster on the
+        CPU), so a short run such as the quick start's stays eager. `ppo.precision`: bfloat16
+        where the device multiplies it natively (2.4x PPO's update on an AVX-512 BF16 CPU)."""
+        config = self
+        if config.agent.compile == "auto":
+            compile_ = config.planned_updates() >= AUTO_COMPILE_UPDATES
+            config = config.replace(agent=dataclasses.replace(config.agent, compile=compile_))
+        if config.ppo.precision == "auto":
+            precision = "bf16" if native_bf16(config.device) else "fp32"
+            config = config.replace(ppo=config.ppo.replace(precision=precision))
+        return config
 
 
 AUTO_COMPILE_UPDATES = 3000
@@ -207,6 +213,10 @@ PPO_BLOCKS: dict[str, tuple[str, ...]] = {
         "env.depth=false",
         "algo=ppo",  # after env.depth=false: a PPO config with depth is rejected
         "ppo.bootstrap_terminations=true",  # as the DreamerV3 block's terminations
+        # the update compiled, bfloat16 where native: 8.0-8.6k env steps/s in two runs side by
+        # side against 4.2k eager (the 2-core AMD EPYC; docs/experiments.md, 2026-12-21)
+        "ppo.compile=true",
+        "ppo.precision=auto",
         "prefill_steps=0",
         "steps=1000000000",  # bounded by the preset's hours
         "eval_every=2000000",
@@ -216,6 +226,8 @@ PPO_BLOCKS: dict[str, tuple[str, ...]] = {
         "env.depth=false",
         "algo=ppo",
         "ppo.bootstrap_terminations=true",
+        "ppo.compile=true",
+        "ppo.precision=auto",
         "prefill_steps=0",
         "steps=1000000000",
         "hours=2.0",

@@ -107,3 +107,37 @@ def test_compile_auto_compiles_the_long_runs_only():
         from aerialpush.agent.dreamer import Dreamer
 
         Dreamer({"state": ((3,), torch.float32)}, 2, 1, cpu.agent)
+
+
+def test_ppo_precision_auto_is_bfloat16_where_the_processor_has_it(monkeypatch):
+    """PPO's `cpu` and `paper` blocks compile the update and take bfloat16 where the device
+    multiplies it natively (`aerialpush.runs.hardware.native_bf16`), float32 elsewhere."""
+    import aerialpush.runs.train_config as train_config
+    from aerialpush.ppo.learner import PPO
+
+    ppo = preset("cpu", algo="ppo")
+    assert ppo.ppo.compile is True and ppo.ppo.precision == "auto"
+    for native, expected in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(train_config, "native_bf16", lambda device, n=native: n)
+        assert ppo.resolved().ppo.precision == expected
+        assert preset("paper", algo="ppo").resolved().ppo.precision == expected
+    fixed = apply_overrides(ppo, ["ppo.precision=fp32"])
+    assert fixed.resolved().ppo.precision == "fp32"
+    with pytest.raises(ValueError, match="resolved by the training config"):
+        PPO({"state": ((3,), torch.float32)}, 2, 1, ppo.ppo)
+
+
+def test_native_bf16_reads_the_processors_flags(monkeypatch, tmp_path):
+    import aerialpush.runs.hardware as hardware
+
+    for flags, expected in (("fpu avx512f avx512_bf16", True), ("fpu avx2 avx512f", False)):
+        info = tmp_path / "cpuinfo"
+        info.write_text("\n".join(["processor : 0", f"flags : {flags}", ""]))
+        real_path = hardware.Path
+        monkeypatch.setattr(
+            hardware,
+            "Path",
+            lambda p, real=real_path, i=info: real(i) if p == "/proc/cpuinfo" else real(p),
+        )
+        assert hardware.native_bf16("cpu") is expected
+        monkeypatch.setattr(hardware, "Path", real_path)
