@@ -82,7 +82,10 @@ class TrainingRun:
         older checkpoint without the loop's state starts fresh episodes)."""
         payload = load_checkpoint(Path(logdir) / LATEST)
         self.agent.load_state_dict(payload["agent"])
-        self.trainer.counters = Counters(**payload["counters"])
+        counters = dict(payload["counters"])
+        # a checkpoint from before `evaluated_steps`: its evaluations taken as done up to it
+        counters.setdefault("evaluated_steps", counters["env_steps"])
+        self.trainer.counters = Counters(**counters)
         replay_file = Path(logdir) / REPLAY
         if self.replay is not None and replay_file.is_file():
             self.replay.load_state_dict(

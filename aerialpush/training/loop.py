@@ -59,6 +59,7 @@ class Counters:
     updates: int = 0
     episodes: int = 0
     seconds: float = 0.0  # wall-clock time spent in `run`, across resumes
+    evaluated_steps: int = 0  # env steps at the last periodic evaluation (0: none yet)
 
 
 @dataclass

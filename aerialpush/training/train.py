@@ -134,12 +134,13 @@ class Monitor:
         )
         self.should_log = Clock(config.log_every)
         self.should_save = Clock(config.checkpoint_every)
-        self.should_eval = Every(config.eval_every, start=run.counters.env_steps)
+        # due at the next multiple after the last evaluation: one missed by a stop (an error
+        # inside it, a kill after the checkpoint) comes at the first tick after a resume
+        self.should_eval = Every(config.eval_every, start=run.counters.evaluated_steps)
         self.updates_at_log, self.time_at_log = run.counters.updates, time.monotonic()
         self.episodes: list[dict[str, float]] = []
         self.eval_envs: dict = {}  # built at the first evaluation, reused by the later ones
         self.last_eval: dict[str, float] = {}
-        self.evaluated_at: int | None = None
 
     def __call__(self, trainer: TrainingLoop) -> None:
         counters = trainer.counters
@@ -179,8 +180,8 @@ class Monitor:
         steps = run.counters.env_steps
         self.log.write(steps, {**self.last_eval, "hours": run.counters.seconds / 3600})
         (self.logdir / SNAPSHOTS).mkdir(exist_ok=True)
+        run.counters.evaluated_steps = steps
         run.save(self.logdir / SNAPSHOTS / f"step_{steps:09d}.pt", full=False)
-        self.evaluated_at = steps
 
 
 def prefill(run: TrainingRun, log: RunLog, echo) -> None:
@@ -234,8 +235,9 @@ def train(
             run.save(logdir / LATEST)
         if run.counters.updates != monitor.updates_at_log:  # a run shorter than log_every
             monitor.write_metrics(run.trainer)
-    if not stop.requested and config.eval_every and monitor.evaluated_at != run.counters.env_steps:
-        monitor.evaluate()
+    counters = run.counters
+    if not stop.requested and config.eval_every and counters.evaluated_steps != counters.env_steps:
+        monitor.evaluate()  # after the checkpoint, which it must not change (torch's draws)
     log.close()
     summary = {
         "counters": asdict(run.counters),

@@ -79,3 +79,30 @@ def test_a_resumed_run_continues_bit_for_bit(arm, tmp_path):
         shutil.copy(whole / REPLAY, parts / REPLAY)
         with pytest.raises(ValueError, match="replay"):
             train(config, parts, resume=True, **quiet)
+
+
+def test_an_evaluation_cut_short_by_a_stop_comes_after_the_resume(tmp_path, monkeypatch):
+    """A run that fails inside its first evaluation (at 128 env steps) saves its checkpoint on
+    the way out; the resumed run evaluates first, not only at the next multiple (256)."""
+    import aerialpush.training.train as train_module
+
+    config = apply_overrides(preset("debug", "dreamer"), ["eval_every=128", "steps=320"])
+    quiet = dict(show_progress=False, echo=lambda _: None)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the evaluation env failed")
+
+    evaluate = train_module.evaluate_agent
+    monkeypatch.setattr(train_module, "evaluate_agent", broken)
+    with pytest.raises(RuntimeError, match="evaluation env"):
+        train(config, tmp_path, **quiet)
+    stopped = load_checkpoint(tmp_path)["counters"]
+    assert stopped["env_steps"] >= 128 and stopped["evaluated_steps"] == 0
+
+    monkeypatch.setattr(train_module, "evaluate_agent", evaluate)
+    train(config, tmp_path, resume=True, **quiet)
+    steps = sorted(int(p.stem.split("_")[1]) for p in (tmp_path / "snapshots").glob("*.pt"))
+    assert steps[0] == stopped["env_steps"] + config.env.num_envs < 256, steps
+    assert steps[1:] == [256, 320]
+    # the final evaluation (320) comes after the last checkpoint
+    assert load_checkpoint(tmp_path)["counters"]["evaluated_steps"] == 256
