@@ -7,15 +7,26 @@ import json
 import math
 from pathlib import Path
 
+from aerialpush.atomic_io import write_atomic
+
 
 class RunLog:
-    def __init__(self, logdir: Path):
+    """Appends to a run directory's log. `resumed_at`: the env steps of the checkpoint a resumed
+    run continues from; the records written after it (the stopped process went on past its
+    last checkpoint, and the resumed run repeats those steps) are dropped, so each env step
+    is logged once."""
+
+    def __init__(self, logdir: Path, resumed_at: int | None = None):
         self.path = Path(logdir) / "metrics.jsonl"
+        if resumed_at is not None and self.path.is_file():
+            kept = [r for r in read_metrics(self.path) if r["env_steps"] <= resumed_at]
+            write_atomic(self.path, "".join(json.dumps(r) + "\n" for r in kept).encode())
         self.file = self.path.open("a")
         try:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.tensorboard = SummaryWriter(str(logdir))
+            purge = None if resumed_at is None else resumed_at + 1
+            self.tensorboard = SummaryWriter(str(logdir), purge_step=purge)
         except ImportError:  # optional: JSONL alone is complete
             self.tensorboard = None
 

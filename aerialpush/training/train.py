@@ -221,7 +221,7 @@ def train(
         )
     config = run.config  # resolved (agent.compile="auto" decided)
     write_json_atomic(logdir / "config.json", to_dict(config))
-    log = RunLog(logdir)
+    log = RunLog(logdir, resumed_at=run.counters.env_steps if resume else None)
     if config.algo == "dreamer" and run.counters.env_steps < config.prefill_steps:
         prefill(run, log, echo)
 

@@ -2,6 +2,7 @@
 optimiser moments, replay, counters and env state after the same number of env steps, bit for
 bit, for DreamerV3 and PPO (the debug presets)."""
 
+import json
 import shutil
 
 import pytest
@@ -9,6 +10,7 @@ import torch
 
 from aerialpush.config_io import apply_overrides
 from aerialpush.runs.checkpoint import load_checkpoint
+from aerialpush.runs.run_log import read_metrics
 from aerialpush.runs.train_config import preset
 from aerialpush.training.build import REPLAY
 from aerialpush.training.train import train
@@ -64,7 +66,12 @@ def test_a_resumed_run_continues_bit_for_bit(arm, tmp_path):
     stopped = load_checkpoint(parts)
     assert stopped["counters"]["env_steps"] == stop_at and "loop" in stopped
     shutil.copytree(parts, tmp_path / "moved")  # a resume from another directory, as a fresh clone
+    with (tmp_path / "moved" / "metrics.jsonl").open("a") as log:  # as if the stopped process
+        log.write(json.dumps({"env_steps": stop_at + 16, "lost": 1.0}) + "\n")  # went on
     train(config, tmp_path / "moved", resume=True, **quiet)
+    records = read_metrics(tmp_path / "moved" / "metrics.jsonl")
+    assert not any("lost" in r for r in records)  # the steps after the checkpoint: logged once
+    assert [r["env_steps"] for r in records] == sorted(r["env_steps"] for r in records)
 
     one, two = load_checkpoint(whole), load_checkpoint(tmp_path / "moved")
     for key in ("agent", "loop"):
