@@ -60,6 +60,9 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "cpu-compile": ("cpu", ["agent.compile=true"]),
     "cpu-1thread": ("cpu", ["torch_threads=1"]),
     "cpu-compile-1thread": ("cpu", ["agent.compile=true", "torch_threads=1"]),
+    # and under bfloat16 autocast (the world model's scan stays float32)
+    "cpu-compile-bf16": ("cpu", ["agent.compile=true", BF16]),
+    "cpu-compile-bf16-1thread": ("cpu", ["agent.compile=true", BF16, "torch_threads=1"]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),

@@ -45,6 +45,7 @@ def zero_return(episodes: int = 32, seed: int = 99) -> float:
         ("fp32", False),
         pytest.param("bf16", False, marks=pytest.mark.slow),
         pytest.param("fp32", True, marks=pytest.mark.slow, id="fp32-compiled"),
+        pytest.param("bf16", True, marks=pytest.mark.slow, id="bf16-compiled"),
     ],
 )
 def test_dreamer_learns_point_mass(precision, compile):
