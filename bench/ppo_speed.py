@@ -41,7 +41,10 @@ def measure(case: str, rollouts: int) -> dict:
     from aerialpush.runs.train_config import preset
     from aerialpush.training.build import build_run
 
-    config = apply_overrides(preset("cpu", algo="ppo"), CASES[case])
+    # eager float32 unless the case says otherwise (the preset's PPO block compiles, and its
+    # precision "auto" is bfloat16 where the processor has it)
+    overrides = ["ppo.compile=false", "ppo.precision=fp32", *CASES[case]]
+    config = apply_overrides(preset("cpu", algo="ppo"), overrides)
     run = build_run(config)
     env, learner, trainer = run.env, run.agent, run.trainer
     parts = {"env_step": 0.0, "update": 0.0}
