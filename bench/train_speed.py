@@ -39,6 +39,7 @@ SIZE1M = [
 DYNAMICS = "agent.behavior.actor_grad=dynamics"
 REINFORCE = "agent.behavior.actor_grad=reinforce"
 BF16 = "agent.precision=bf16"
+SCAN_BF16 = "agent.world_model.scan_autocast=true"
 STARTS_256 = "agent.behavior.imagine_starts=16"
 OPTIONS = [
     "agent.world_model.two_hot_space=raw",
@@ -63,6 +64,12 @@ CASES: dict[str, tuple[str, list[str]]] = {
     # and under bfloat16 autocast (the world model's scan stays float32)
     "cpu-compile-bf16": ("cpu", ["agent.compile=true", BF16]),
     "cpu-compile-bf16-1thread": ("cpu", ["agent.compile=true", BF16, "torch_threads=1"]),
+    # and with the world model's posterior scan under the autocast too
+    "cpu-compile-bf16-scan": ("cpu", ["agent.compile=true", BF16, SCAN_BF16]),
+    "cpu-compile-bf16-scan-1thread": (
+        "cpu",
+        ["agent.compile=true", BF16, SCAN_BF16, "torch_threads=1"],
+    ),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),

@@ -58,6 +58,9 @@ class WorldModelConfig:
     vector_scale: str = "none"
     vector_scale_floor: float = 1e-2  # observation units, the smallest divisor
     burn_in: int = 0  # steps at the start of each training sequence kept out of the losses
+    # the posterior scan over time under the agent's bfloat16 autocast too (agent.precision=bf16);
+    # False keeps it in float32: eager, its matmuls of 16 rows gain less than the casts cost
+    scan_autocast: bool = False
     # reward units; diagnostics only: the reward head's prediction is reported at replayed
     # steps whose real reward exceeds this (the push task's completion reward is 1500)
     diag_reward_threshold: float = 500.0
@@ -174,12 +177,15 @@ class WorldModel(nn.Module):
         if self.vec_scale is not None:
             self.vec_scale.update(torch.cat([batch[k] for k in self.vector_keys], -1))
         embed = self.encode(batch)
-        # the scan over time runs in float32 even under bfloat16 autocast: at 16 sequences per
-        # step its matmuls are too small to gain, and the casts cost more (bench/train_speed.py)
-        with torch.autocast(embed.device.type, enabled=False):
-            posts, priors = self.rssm.observe(
-                embed.float(), batch["action"].float(), batch["is_first"]
-            )
+        # the scan over time in float32 even under bfloat16 autocast unless c.scan_autocast: at 16
+        # sequences per step its matmuls are small, and eager the casts cost more than they gain
+        if c.scan_autocast:
+            posts, priors = self.rssm.observe(embed, batch["action"], batch["is_first"])
+        else:
+            with torch.autocast(embed.device.type, enabled=False):
+                posts, priors = self.rssm.observe(
+                    embed.float(), batch["action"].float(), batch["is_first"]
+                )
         feat = self.rssm.feat(posts)
         losses = {}
         kl, dyn, rep = kl_loss(

@@ -1,5 +1,7 @@
 """Agent building blocks: network shapes and the sequence replay."""
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -46,8 +48,12 @@ def test_replay_sequences_are_contiguous_in_time_per_env():
         SequenceReplay(spec, 1, 1, 10).sample(1, 4)
 
 
-@pytest.mark.parametrize("bf16", [False, True])
-def test_world_model_loss_decreases_on_a_fixed_batch(bf16):
+@pytest.mark.parametrize(
+    "bf16, scan_autocast",
+    [(False, False), (True, False), (True, True)],
+    ids=["fp32", "bf16", "bf16-scan"],
+)
+def test_world_model_loss_decreases_on_a_fixed_batch(bf16, scan_autocast):
     from aerialpush.agent.rssm import RSSMConfig
     from aerialpush.agent.world_model import WorldModel, WorldModelConfig
 
@@ -60,7 +66,10 @@ def test_world_model_loss_decreases_on_a_fixed_batch(bf16):
         "is_terminal": ((), torch.bool),
     }
     cfg = WorldModelConfig(
-        rssm=RSSMConfig(deter=32, hidden=16, groups=4, classes=4), units=32, cnn_depth=4
+        rssm=RSSMConfig(deter=32, hidden=16, groups=4, classes=4),
+        units=32,
+        cnn_depth=4,
+        scan_autocast=scan_autocast,
     )
     wm = WorldModel(obs_space, action_dim=2, config=cfg)
     T, B = 8, 4
@@ -79,7 +88,14 @@ def test_world_model_loss_decreases_on_a_fixed_batch(bf16):
         first, posts, metrics = wm.loss(batch)
     assert posts["deter"].shape == (T, B, 32)
     assert {"wm/kl", "wm/vector", "wm/depth", "wm/reward", "wm/continue"} <= set(metrics)
-    assert first.dtype == torch.float32
+    assert first.dtype == torch.float32 and posts["deter"].dtype == torch.float32
+    if scan_autocast:  # the scan's matmuls in bfloat16: close to, not the same as, float32's
+        float_scan = dataclasses.replace(wm.config, scan_autocast=False)
+        wm.config, own = float_scan, wm.config
+        with autocast:
+            reference, _, _ = wm.loss(batch)
+        wm.config = own
+        assert 0 < abs(first.item() - reference.item()) < 0.02 * reference.item()
     for _ in range(60):
         with autocast:
             loss, _, _ = wm.loss(batch)
