@@ -7,6 +7,7 @@ that keeps each sequence's cold-started first steps out of the losses."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 
@@ -179,13 +180,13 @@ class WorldModel(nn.Module):
         embed = self.encode(batch)
         # the scan over time in float32 even under bfloat16 autocast unless c.scan_autocast: at 16
         # sequences per step its matmuls are small, and eager the casts cost more than they gain
-        if c.scan_autocast:
-            posts, priors = self.rssm.observe(embed, batch["action"], batch["is_first"])
-        else:
-            with torch.autocast(embed.device.type, enabled=False):
-                posts, priors = self.rssm.observe(
-                    embed.float(), batch["action"].float(), batch["is_first"]
-                )
+        scan_inputs = (embed, batch["action"])
+        scan_precision = contextlib.nullcontext()
+        if not c.scan_autocast:
+            scan_precision = torch.autocast(embed.device.type, enabled=False)
+            scan_inputs = tuple(x.float() for x in scan_inputs)
+        with scan_precision:
+            posts, priors = self.rssm.observe(*scan_inputs, batch["is_first"])
         feat = self.rssm.feat(posts)
         losses = {}
         kl, dyn, rep = kl_loss(
