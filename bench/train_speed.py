@@ -6,7 +6,8 @@ Besides the presets, `size1m-*` cases measure the reference point of the issue: 
 model (deter 512, hidden 64, 32x4 latents, units 64, CNN depth 4 as the reference's size1m;
 `-cnn16`: depth 16), batch 16 x 64, imagination horizon 15 from
 all 1024 states, with either actor gradient, state only or with 64x64 depth, in float32; `-bf16`
-under bfloat16 autocast, `-256starts` imagining from the last 16 states of each sequence.
+under bfloat16 autocast, `-256starts` imagining from the last 16 states of each sequence
+(`cpu-compile-starts4`: the `cpu` preset compiled, imagining from the last 4).
 
     python bench/train_speed.py               # every case, writes bench/results/train_speed.{json,md}
     python bench/train_speed.py --case cpu    # one case, prints its JSON line
@@ -41,6 +42,7 @@ REINFORCE = "agent.behavior.actor_grad=reinforce"
 BF16 = "agent.precision=bf16"
 SCAN_BF16 = "agent.world_model.scan_autocast=true"
 STARTS_256 = "agent.behavior.imagine_starts=16"
+STARTS_64 = "agent.behavior.imagine_starts=4"
 OPTIONS = [
     "agent.world_model.two_hot_space=raw",
     "agent.behavior.two_hot_space=raw",
@@ -70,6 +72,9 @@ CASES: dict[str, tuple[str, list[str]]] = {
         "cpu",
         ["agent.compile=true", BF16, SCAN_BF16, "torch_threads=1"],
     ),
+    # and imagining from the last 4 states of each sequence (64 starts, the preset's 256 / 4)
+    "cpu-compile-starts4": ("cpu", ["agent.compile=true", STARTS_64]),
+    "cpu-compile-starts4-1thread": ("cpu", ["agent.compile=true", STARTS_64, "torch_threads=1"]),
     "size1m-state-dynamics": ("cpu", [*SIZE1M, DYNAMICS]),
     "size1m-state-reinforce": ("cpu", [*SIZE1M, REINFORCE]),
     "size1m-depth-dynamics": ("cpu", [*SIZE1M, "env.depth=true", DYNAMICS]),
