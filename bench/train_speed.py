@@ -124,6 +124,7 @@ def measure(case: str, updates: int, device: str) -> dict:
             torch.cuda.synchronize()
 
     batch = {k: v.to(device) for k, v in replay.sample(config.batch, config.seq_len).items()}
+    steal_begin = cpu_times()
     wm_times, ac_times, first_updates = [], [], []
     for k in range(updates + 2):  # two warm-up updates (compilation, with agent.compile)
         sync()
@@ -164,6 +165,7 @@ def measure(case: str, updates: int, device: str) -> dict:
     trainer.run(start_steps + steps)
     elapsed = time.perf_counter() - start
     parts["other"] = elapsed - sum(parts.values())
+    steal = steal_fraction(steal_begin, cpu_times())
     # a checkpoint at the preset's replay capacity (what `checkpoint_every` costs each time)
     full = build_run(apply_overrides(preset(preset_name).replace(device=device), overrides))
     begin = time.perf_counter()
@@ -195,7 +197,27 @@ def measure(case: str, updates: int, device: str) -> dict:
         "update_gflop": flops / 1e9,
         "achieved_gflop_per_s": flops / 1e9 * (trainer.counters.updates - start_updates) / elapsed,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        # the share of the machine's CPU time the hypervisor gave to others while the updates
+        # and the loop were timed: rows with a large share are not comparable with quiet ones
+        "cpu_steal_fraction": steal,
     }
+
+
+def cpu_times() -> list[int] | None:
+    """The machine's CPU time counters (Linux /proc/stat, all CPUs, in ticks), or None."""
+    try:
+        return [int(x) for x in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def steal_fraction(begin: list[int] | None, end: list[int] | None) -> float | None:
+    """The steal time's share (field 8 of /proc/stat's cpu line) of all CPU time between two
+    `cpu_times` readings, or None where they are unavailable."""
+    if begin is None or end is None or len(begin) < 8:
+        return None
+    delta = [b - a for a, b in zip(begin, end, strict=True)]
+    return delta[7] / max(sum(delta[:8]), 1)
 
 
 def update_flops(agent, batch) -> float:
