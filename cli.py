@@ -149,8 +149,9 @@ def train(
 
 CHECKPOINT_HELP = "a trained agent: checkpoint file or run directory (from `aerialpush train`)"
 SELECT_HELP = (
-    "which checkpoint of a run directory: latest, or first-goal (the paper's selection: the "
-    "earliest snapshot completing a goal on a screen of 10 envs per mu, seed 2027)"
+    "which checkpoint of a run directory: latest; first-goal (the paper's selection: the "
+    "earliest snapshot completing a goal on a screen of 10 envs per mu, seed 2027); or best (the "
+    "snapshot completing the most goals on that screen)"
 )
 
 
@@ -187,7 +188,7 @@ def eval_command(
         parse_frictions,
         results_table_rows,
     )
-    from aerialpush.evaluation.first_goal import resolve_checkpoint
+    from aerialpush.evaluation.selection import resolve_checkpoint
 
     try:
         if checkpoint is not None:
@@ -238,7 +239,7 @@ def export_command(
     """Write a trained agent's greedy acting step as an ONNX or TorchScript file for a controller:
     the raw observation in, the action out (DreamerV3: its recurrent state in and out too).
     Inputs, outputs and an example loop: docs/deploy.md."""
-    from aerialpush.evaluation.first_goal import resolve_checkpoint
+    from aerialpush.evaluation.selection import resolve_checkpoint
     from aerialpush.export.writer import check_format, export_policy, require_onnx
 
     try:
@@ -283,8 +284,8 @@ def sweep(
 
     from aerialpush.config import randomization_profile
     from aerialpush.evaluation.evaluate import EvalConfig, evaluate
-    from aerialpush.evaluation.first_goal import resolve_checkpoint
     from aerialpush.evaluation.policies import policy_source
+    from aerialpush.evaluation.selection import resolve_checkpoint
     from aerialpush.evaluation.sweep import parse_friction_spec, write_sweep
 
     try:

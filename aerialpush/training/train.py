@@ -23,8 +23,8 @@ from aerialpush.agent.dreamer import Dreamer
 from aerialpush.atomic_io import write_json_atomic
 from aerialpush.config_io import from_dict, to_dict
 from aerialpush.evaluation.evaluate import EvalConfig, evaluate_task
-from aerialpush.evaluation.first_goal import SNAPSHOTS
 from aerialpush.evaluation.policies import AgentPolicy, ScriptedPolicy
+from aerialpush.evaluation.selection import SNAPSHOTS
 from aerialpush.ppo.learner import PPO
 from aerialpush.runs.checkpoint import LATEST, load_checkpoint
 from aerialpush.runs.run_log import RunLog

@@ -172,7 +172,7 @@ def test_train_under_the_wide_profile_records_it_and_resumes_with_it(tmp_path):
 
 def test_first_goal_selection_screens_snapshots_in_order(run_dir, tmp_path, monkeypatch):
     """The paper's selection: the earliest snapshot that completes a goal on the screen."""
-    import aerialpush.evaluation.first_goal as selection
+    import aerialpush.evaluation.selection as selection
 
     folder = tmp_path / "run" / "snapshots"
     folder.mkdir(parents=True)
@@ -190,8 +190,37 @@ def test_first_goal_selection_screens_snapshots_in_order(run_dir, tmp_path, monk
     assert [(s.env_steps, s.goals) for s in screened] == [(100, 0), (200, 3)]
 
 
+def test_best_selection_screens_every_snapshot_and_keeps_the_most_goals(
+    run_dir, tmp_path, monkeypatch
+):
+    """`best`: every snapshot screened; the most goals wins, the later one on a tie."""
+    import aerialpush.evaluation.selection as selection
+
+    folder = tmp_path / "run" / "snapshots"
+    folder.mkdir(parents=True)
+    source = run_dir / "snapshots" / "step_000000200.pt"
+    for steps in (100, 200, 300, 400):
+        shutil.copy(source, folder / f"step_{steps:09d}.pt")
+    goals = {100: 0, 200: 7, 300: 2, 400: 7}
+    calls = iter(sorted(goals))
+
+    def fake_evaluate(config, make_policy, show_progress, depth_size):
+        return {"results": [{"completions": [goals[next(calls)], 0]}]}
+
+    monkeypatch.setattr(selection, "evaluate", fake_evaluate)
+    chosen, screened = selection.best_snapshot(tmp_path / "run")
+    assert chosen == folder / "step_000000400.pt"  # 7 goals at 200 and 400: the later one
+    assert [(s.env_steps, s.goals) for s in screened] == sorted(goals.items())
+    goals.update({200: 0, 400: 0, 300: 0})
+    calls = iter(sorted(goals))
+    assert selection.best_snapshot(tmp_path / "run")[0] is None  # no goal anywhere: no choice
+    goals[300] = 1
+    calls = iter(sorted(goals))
+    assert selection.resolve_checkpoint(tmp_path / "run", "best") == folder / "step_000000300.pt"
+
+
 def test_eval_select_first_goal_from_the_cli(run_dir, tmp_path, monkeypatch):
-    import aerialpush.evaluation.first_goal as selection
+    import aerialpush.evaluation.selection as selection
 
     tiny = selection.SCREEN.__class__(policy="screen", frictions=(0.4,), envs=1, seconds=1.0)
     monkeypatch.setattr(selection, "SCREEN", tiny)
@@ -200,5 +229,6 @@ def test_eval_select_first_goal_from_the_cli(run_dir, tmp_path, monkeypatch):
     assert result.exit_code == 2  # the debug agent completes nothing in 1 s
     assert "no snapshot" in result.output and "completes a goal" in result.output
     snapshot = run_dir / "snapshots" / "step_000000200.pt"
-    result = runner.invoke(app, ["eval", "--checkpoint", str(snapshot), "--select", "first-goal"])
-    assert result.exit_code == 2 and "needs a run directory" in result.output
+    for select in ("first-goal", "best"):
+        result = runner.invoke(app, ["eval", "--checkpoint", str(snapshot), "--select", select])
+        assert result.exit_code == 2 and f"--select {select} needs a run directory" in result.output
