@@ -169,8 +169,9 @@ def test_bad_options_are_one_clear_error(tmp_path, ppo_run, monkeypatch):
     out = tmp_path / "policy.onnx"
     cases = {
         ("--format", "tflite"): "unknown format 'tflite'",
-        ("--select", "best"): "unknown selection 'best'",
+        ("--select", "median"): "unknown selection 'median'",
         ("--select", "first-goal"): "has no training snapshots",
+        ("--select", "best"): "has no training snapshots",
     }
     for args, message in cases.items():
         result = runner.invoke(
