@@ -14,7 +14,7 @@ looks at the numbers it reports); the full protocol then runs on the chosen one:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +57,17 @@ def screen_snapshot(path: Path, screen: EvalConfig | None = None) -> Screened:
     return Screened(path, int(path.stem.split("_")[1]), goals)
 
 
+def screened_snapshots(
+    run_dir: Path, screen: EvalConfig | None, echo: Callable[[str], None]
+) -> Iterator[Screened]:
+    """Each snapshot of `run_dir` screened, in training order, lazily (a selection may stop
+    early); each result echoed."""
+    for path in run_snapshots(run_dir):
+        screened = screen_snapshot(path, screen)
+        echo(f"screen {path.name}: {screened.goals} goals")
+        yield screened
+
+
 def first_goal_snapshot(
     run_dir: Path,
     screen: EvalConfig | None = None,
@@ -65,11 +76,10 @@ def first_goal_snapshot(
     """(the earliest snapshot whose screen completes at least one goal, or None; every screened
     snapshot up to it). Screening stops at the first success. screen: default `SCREEN`."""
     screened: list[Screened] = []
-    for path in run_snapshots(run_dir):
-        screened.append(screen_snapshot(path, screen))
-        echo(f"screen {path.name}: {screened[-1].goals} goals")
-        if screened[-1].goals > 0:
-            return path, screened
+    for snapshot in screened_snapshots(run_dir, screen, echo):
+        screened.append(snapshot)
+        if snapshot.goals > 0:
+            return snapshot.path, screened
     return None, screened
 
 
@@ -80,10 +90,7 @@ def best_snapshot(
 ) -> tuple[Path | None, list[Screened]]:
     """(the snapshot whose screen completes the most goals, the later one on a tie, or None if
     none completes any; every snapshot, screened in training order). screen: default `SCREEN`."""
-    screened: list[Screened] = []
-    for path in run_snapshots(run_dir):
-        screened.append(screen_snapshot(path, screen))
-        echo(f"screen {path.name}: {screened[-1].goals} goals")
+    screened = list(screened_snapshots(run_dir, screen, echo))
     best = max(screened, key=lambda s: (s.goals, s.env_steps))
     return (best.path if best.goals > 0 else None), screened
 
